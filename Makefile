@@ -1,0 +1,39 @@
+# resilient-dsc: two commands on a fresh machine: `make run` and `make test`.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+OUT    ?= out
+PYTEST_ARGS ?= -m "not slow"
+
+.PHONY: run test test-all lint format bench clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+# one install of the package with every extra the tests and benchmarks use
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install -q -e ".[test,fast,sweep,control]"
+	touch $@
+
+run: $(VENV)/.installed  ## reproduce the paper into out/
+	$(BIN)/resilient-dsc reproduce --out $(OUT)
+
+test: $(VENV)/.installed  ## the test suite (slow tests deselected)
+	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
+
+test-all: $(VENV)/.installed
+	$(BIN)/python -m pytest -q -m ""
+
+lint: $(VENV)/.installed
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff format --check src tests benchmarks
+
+format: $(VENV)/.installed
+	$(BIN)/ruff format src tests benchmarks
+	$(BIN)/ruff check --fix src tests benchmarks
+
+bench: $(VENV)/.installed
+	$(BIN)/resilient-dsc bench
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache

@@ -1,0 +1,28 @@
+"""resilient-dsc: decentralized adaptive DSC with corrupted outputs (Jeong & Yoo 2020).
+
+Public API::
+
+    from resilient_dsc import load_scenario, simulate
+    result = simulate(load_scenario("example2"), controller="proposed")
+    result.summary(); result.to_csv("out/trajectory.csv")
+"""
+
+from .control import DominationGains, ProposedGains
+from .scenarios import Scenario, ScenarioError, list_scenarios, load_scenario
+from .sim import SimulationFailed, SimulationResult, choose_domination_L, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "DominationGains",
+    "ProposedGains",
+    "Scenario",
+    "ScenarioError",
+    "SimulationFailed",
+    "SimulationResult",
+    "__version__",
+    "choose_domination_L",
+    "list_scenarios",
+    "load_scenario",
+    "simulate",
+]

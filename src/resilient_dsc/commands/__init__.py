@@ -1,0 +1,1 @@
+"""One module per CLI command (see :mod:`resilient_dsc.cli` for the contract)."""

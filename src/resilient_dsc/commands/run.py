@@ -1,0 +1,71 @@
+"""``resilient-dsc run SCENARIO``: one closed-loop simulation to CSV, JSON and figures."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..errors import InputError
+from ..report import summary_table
+from ..scenarios import load_scenario
+from ..sim import simulate
+from ..sim.reference import METHODS
+
+NAME = "run"
+HELP = "simulate a scenario (shipped name or .toml path); write trajectory.csv, summary.json"
+ORDER = 10
+
+
+def positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+    return v
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="shipped name (see 'resilient-dsc list') or a .toml path")
+    p.add_argument("--controller", choices=("proposed", "domination", "nonadaptive"),
+                   help="override every subsystem's controller type")
+    p.add_argument("--horizon", type=positive, help="simulated time T (s)")
+    p.add_argument("--output-step", type=positive, help="output grid step (s)")
+    p.add_argument("--out", type=Path, help="output folder (default out/run-SCENARIO)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--method", choices=tuple(METHODS), help="integrator (default DOP853)")
+    p.add_argument("--rtol", type=positive, help="relative tolerance (default 1e-10)")
+    p.add_argument("--atol", type=positive, help="absolute tolerance (default 1e-12)")
+    p.add_argument("--max-step", type=positive, help="largest integrator step (s)")
+
+
+def main(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    out = args.out or Path("out") / f"run-{scenario.name}"
+    try:
+        result = simulate(
+            scenario,
+            controller=args.controller,
+            horizon=args.horizon,
+            output_step=args.output_step,
+            method=args.method,
+            rtol=args.rtol,
+            atol=args.atol,
+            max_step=args.max_step,
+        )
+    except ValueError as exc:
+        raise InputError(f"{scenario.source}: {exc}") from None
+    out.mkdir(parents=True, exist_ok=True)
+    result.to_csv(out / "trajectory.csv")
+    result.write_summary(out / "summary.json")
+    if not args.no_plots:
+        from ..plots import plot_run
+
+        plot_run(result, out)
+    print(summary_table([result]))
+    s = result.stats
+    print(f"{s['method']} rtol={s['rtol']:g} atol={s['atol']:g}: {s['steps']} steps, "
+          f"{s['nfev']} RHS calls, {s['wall_s']:.2f} s; wrote {out}/")
+    result.raise_for_status()
+    return 0

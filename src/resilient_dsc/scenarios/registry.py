@@ -1,0 +1,39 @@
+"""Shipped scenarios, looked up by name (ARCHITECTURE: registries, not if-chains)."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+from .schema import Scenario, ScenarioError, load_toml
+
+#: shipped name -> file inside ``resilient_dsc/scenarios/data``
+SHIPPED: dict[str, str] = {
+    "example1": "example1.toml",
+    "example2": "example2.toml",
+}
+
+
+def shipped_path(name: str) -> Path:
+    """Path of a shipped scenario file."""
+    return Path(str(resources.files("resilient_dsc.scenarios") / "data" / SHIPPED[name]))
+
+
+def list_scenarios() -> list[tuple[str, str]]:
+    """``(name, one-line description)`` of every shipped scenario."""
+    return [(name, load_toml(shipped_path(name)).description) for name in SHIPPED]
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """A shipped scenario by name (``"example1"``) or a ``.toml`` file by path."""
+    key = str(name_or_path)
+    if key in SHIPPED:
+        return load_toml(shipped_path(key))
+    path = Path(key)
+    if path.suffix == ".toml" or path.exists():
+        return load_toml(path)
+    raise ScenarioError(
+        key,
+        "scenario",
+        f"not a shipped scenario ({', '.join(SHIPPED)}) nor a .toml file",
+    )

@@ -1,0 +1,21 @@
+"""How it is integrated: closed-loop assembly and the SciPy reference path."""
+
+from .closed_loop import ClosedLoop
+from .gain_rule import L_GRID, GainRuleError, choose_domination_L
+from .reference import METHODS, ReferenceOptions
+from .result import SimulationFailed, SimulationResult
+from .simulate import output_grid, resolve_gains, simulate
+
+__all__ = [
+    "L_GRID",
+    "METHODS",
+    "ClosedLoop",
+    "GainRuleError",
+    "ReferenceOptions",
+    "SimulationFailed",
+    "SimulationResult",
+    "choose_domination_L",
+    "output_grid",
+    "resolve_gains",
+    "simulate",
+]

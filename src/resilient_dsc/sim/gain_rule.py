@@ -1,0 +1,67 @@
+"""The documented gain rule for the ``domination`` baseline (SPEC §6).
+
+The paper does not print the gains of ref. [27]. Rule: **L is the smallest value on
+:data:`L_GRID` for which the nominal loop (phi_i = 1, every subsystem under the domination
+controller with that common L) reaches the horizon (state within 1e3, at most 3e5 right-hand-side calls
+at rtol 1e-7) and ends with max |x_{i,1}| <= 0.02 over the last 5 s for every i.** It is the fairest reading of [27]:
+the design it would give for ideal sensors, with no extra margin, then run against the
+corrupted outputs. The chosen L is stored in ``SimulationResult.info["domination_L"]``
+and printed with every result.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from ..control.gains import DominationGains
+from .result import SETTLING_THRESHOLD
+
+#: candidate values of L, in increasing order
+L_GRID: tuple[float, ...] = (
+    1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0,
+)
+RULE_RTOL = 1e-7  #: tolerances of the rule's nominal runs (looser than the default)
+RULE_ATOL = 1e-9
+RULE_BOUND = 1e3  #: a nominal run whose state passes this is not a stabilising design
+RULE_MAX_NFEV = 300_000  #: nor is one that needs more right-hand-side calls than this
+
+
+class GainRuleError(RuntimeError):
+    """No L on the grid stabilises the nominal loop."""
+
+
+def nominal_is_stable(result) -> bool:
+    """The rule's test: finished, and max |x_{i,1}| over the last 5 s <= 0.02 for all i."""
+    return result.ok and all(s["ultimate_bound"] <= SETTLING_THRESHOLD for s in result.summary())
+
+
+@lru_cache(maxsize=64)
+def choose_domination_L(scenario, grid: tuple[float, ...] = L_GRID) -> float:
+    """Smallest L on ``grid`` that stabilises the nominal (phi = 1) domination loop."""
+    from .simulate import simulate  # local import: simulate uses this module
+
+    nominal = scenario.nominal()
+    tried = []
+    for L in grid:
+        gains = [
+            DominationGains(n=n, L=L, a=_own(s.controller, "a"), c=_own(s.controller, "c"))
+            for n, s in zip(scenario.orders, scenario.subsystems, strict=True)
+        ]
+        result = simulate(
+            nominal.with_gains(gains),
+            rtol=RULE_RTOL,
+            atol=RULE_ATOL,
+            divergence_bound=RULE_BOUND,
+            max_nfev=RULE_MAX_NFEV,
+        )
+        if nominal_is_stable(result):
+            return float(L)
+        tried.append(L)
+    raise GainRuleError(
+        f"{scenario.name}: no L in {list(grid)} stabilises the nominal loop (phi = 1) under "
+        "the domination controller; give L explicitly in the scenario"
+    )
+
+
+def _own(gains, name):
+    return getattr(gains, name) if isinstance(gains, DominationGains) else None

@@ -1,0 +1,147 @@
+"""SciPy reference integrator: the ``solve_ivp`` method classes driven step by step.
+
+``solve_ivp`` itself is a thin driver around :class:`scipy.integrate.OdeSolver` objects
+(RK45, DOP853, Radau, BDF, LSODA); this module drives the same objects with the same
+rtol/atol/max_step semantics and the same dense-output sampling of the output grid, and adds
+what a closed-loop study needs: a divergence check after every accepted step, a clear message
+naming subsystem, signal and time, and the partial trajectory kept up to the failure.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import integrate
+
+#: method name -> scipy OdeSolver class (as in solve_ivp's METHODS)
+METHODS = {
+    "RK23": integrate.RK23,
+    "RK45": integrate.RK45,
+    "DOP853": integrate.DOP853,
+    "Radau": integrate.Radau,
+    "BDF": integrate.BDF,
+    "LSODA": integrate.LSODA,
+}
+
+
+@dataclass(frozen=True)
+class ReferenceOptions:
+    """Integrator settings of the reference path.
+
+    The defaults are tight enough that halving ``rtol`` and ``atol`` moves Example 2's
+    outputs by less than 1e-7 (tested in ``tests/sim/test_reference.py``).
+    """
+
+    method: str = "DOP853"
+    rtol: float = 1e-10
+    atol: float = 1e-12
+    max_step: float = np.inf
+    divergence_bound: float = 1e6  #: |state| beyond this ends the run as "diverged"
+    max_nfev: int | None = None  #: budget of right-hand-side calls (None: unlimited)
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if not (self.rtol > 0 and self.atol > 0):
+            raise ValueError(f"rtol and atol must be > 0, got {self.rtol}, {self.atol}")
+        if not self.max_step > 0:
+            raise ValueError(f"max_step must be > 0, got {self.max_step}")
+        if not self.divergence_bound > 0:
+            raise ValueError(f"divergence_bound must be > 0, got {self.divergence_bound}")
+
+
+class _NonFinite(Exception):
+    def __init__(self, t: float, index: int, value: float):
+        self.t, self.index, self.value = t, index, value
+
+
+@dataclass
+class RawTrajectory:
+    """What an integrator returns: sampled times and states, outcome, statistics."""
+
+    t: np.ndarray
+    X: np.ndarray
+    status: str
+    failure: dict | None
+    stats: dict
+
+
+def integrate_reference(rhs, X0: np.ndarray, t_grid: np.ndarray, opts: ReferenceOptions):
+    """Integrate ``dX/dt = rhs(t, X)`` from ``t_grid[0]`` and sample on ``t_grid``.
+
+    Returns a :class:`RawTrajectory`; on divergence or failure its arrays stop at the last
+    good time (the failure state appended as the last row), ``failure`` holds
+    ``{"index", "time", "value", "cause"}``.
+    """
+    nfev = 0
+
+    def fun(t, X):
+        nonlocal nfev
+        nfev += 1
+        dX = rhs(t, X)
+        if not np.isfinite(dX).all():
+            k = int(np.nonzero(~np.isfinite(dX))[0][0])
+            raise _NonFinite(t, k, float(dX[k]))
+        return dX
+
+    t0, t1 = float(t_grid[0]), float(t_grid[-1])
+    K = t_grid.size
+    out = np.empty((K, X0.size))
+    out[0] = X0
+    filled = 1
+    failure = None
+    status = "ok"
+    start = time.perf_counter()
+    steps = 0
+    if t1 > t0:
+        solver = METHODS[opts.method](
+            fun, t0, X0, t1, rtol=opts.rtol, atol=opts.atol, max_step=opts.max_step
+        )
+        while True:
+            try:
+                message = solver.step()
+            except _NonFinite as exc:
+                status = "nonfinite"
+                failure = {"index": exc.index, "time": exc.t, "value": exc.value,
+                           "cause": "the derivative became NaN or infinite"}
+                break
+            if solver.status == "failed":
+                status = "failed"
+                failure = {"index": None, "time": float(solver.t), "value": None,
+                           "cause": str(message)}
+                break
+            steps += 1
+            t_new = solver.t
+            if opts.max_nfev is not None and nfev > opts.max_nfev:
+                status = "failed"
+                failure = {"index": None, "time": float(t_new), "value": None,
+                           "cause": f"more than max_nfev = {opts.max_nfev} right-hand-side calls"}
+                break
+            hi = np.searchsorted(t_grid, t_new, side="right")
+            if hi > filled:
+                sol = solver.dense_output()
+                out[filled:hi] = sol(t_grid[filled:hi]).T
+                filled = hi
+            big = np.abs(solver.y)
+            k = int(np.argmax(big))
+            if not big[k] <= opts.divergence_bound:
+                status = "diverged" if np.isfinite(big[k]) else "nonfinite"
+                failure = {"index": k, "time": float(t_new), "value": float(solver.y[k]),
+                           "cause": f"|value| exceeded the divergence bound {opts.divergence_bound:g}"}
+                break
+            if solver.status == "finished":
+                break
+    wall = time.perf_counter() - start
+    t_out = t_grid[:filled]
+    X_out = out[:filled]
+    if failure is not None:
+        last_t = float(solver.t)
+        if last_t > t_out[-1]:
+            t_out = np.append(t_out, last_t)
+            X_out = np.vstack([X_out, solver.y])
+    stats = {"backend": "reference", "method": opts.method, "rtol": opts.rtol,
+             "atol": opts.atol, "max_step": opts.max_step, "nfev": nfev, "steps": steps,
+             "status": status, "wall_s": wall}
+    return RawTrajectory(t_out, X_out, status, failure, stats)

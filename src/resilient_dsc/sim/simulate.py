@@ -1,0 +1,179 @@
+"""``simulate``: scenario in, :class:`SimulationResult` out."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from ..control import DominationGains, Gains, ProposedGains, make_controller
+from ..errors import InputError
+from ..scenarios import Scenario, load_scenario
+from .closed_loop import ClosedLoop
+from .reference import ReferenceOptions, RawTrajectory, integrate_reference
+from .result import STATUS_MESSAGES, SimulationResult
+
+BACKENDS = ("reference", "compiled")
+
+
+def resolve_gains(scenario: Scenario, controller: str | None) -> list[Gains]:
+    """Per-subsystem gains after the ``controller`` override (SPEC §6).
+
+    ``proposed``/``nonadaptive`` need the subsystem's proposed gains (``nonadaptive`` sets
+    rho = 0, Pihat = 0); ``domination`` keeps a subsystem's own domination gains or builds the
+    defaults, with ``L`` from the gain rule where it is not given.
+    """
+    from .gain_rule import choose_domination_L
+
+    out: list[Gains] = []
+    for i, s in enumerate(scenario.subsystems, 1):
+        g = s.controller
+        if controller is None:
+            out.append(g)
+        elif controller in ("proposed", "nonadaptive"):
+            if not isinstance(g, ProposedGains):
+                raise InputError(
+                    f"{scenario.source}: controller: --controller {controller}: subsystem {i} has domination gains only; "
+                    "give it a proposed controller table (D, b, alpha, ...) in the scenario"
+                )
+            out.append(replace(g, adaptive=controller == "proposed"))
+        elif controller == "domination":
+            out.append(g if isinstance(g, DominationGains) else DominationGains(n=g.n))
+        else:
+            raise InputError(
+                f"controller must be proposed, nonadaptive or domination, got {controller!r}"
+            )
+    if any(isinstance(g, DominationGains) and g.L is None for g in out):
+        L = choose_domination_L(scenario.with_gains(out))
+        out = [replace(g, L=L) if isinstance(g, DominationGains) and g.L is None else g
+               for g in out]
+    return out
+
+
+def simulate(
+    scenario: Scenario | str | Path,
+    *,
+    controller: str | None = None,
+    horizon: float | None = None,
+    output_step: float | None = None,
+    backend: str = "reference",
+    method: str | None = None,
+    rtol: float | None = None,
+    atol: float | None = None,
+    max_step: float | None = None,
+    divergence_bound: float | None = None,
+    max_nfev: int | None = None,
+) -> SimulationResult:
+    """Run the closed loop of ``scenario`` and return its result (never raises on divergence).
+
+    Parameters
+    ----------
+    scenario : Scenario or str or Path
+        A scenario, a shipped name (``"example1"``) or a ``.toml`` path.
+    controller : {"proposed", "nonadaptive", "domination"}, optional
+        Override every subsystem's controller type.
+    horizon, output_step : float, optional
+        Override the scenario's horizon T and output grid step (s).
+    backend : {"reference"}
+        ``"reference"``: SciPy method classes (see :mod:`resilient_dsc.sim.reference`).
+    method, rtol, atol, max_step : integrator settings (SciPy semantics). Unset values come
+        from the scenario's ``[solver]`` table, then from :class:`ReferenceOptions`
+        (DOP853, rtol 1e-10, atol 1e-12).
+    divergence_bound : float
+        A state beyond this magnitude ends the run with status ``"diverged"`` (default 1e6).
+    max_nfev : int, optional
+        Budget of right-hand-side calls; beyond it the run ends as ``"failed"``.
+
+    Returns
+    -------
+    SimulationResult
+        Check ``result.status`` or call ``result.raise_for_status()``.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "compiled":
+        raise NotImplementedError(
+            "backend='compiled' is not available in this release; use backend='reference'"
+        )
+    T = scenario.horizon if horizon is None else float(horizon)
+    h = scenario.output_step if output_step is None else float(output_step)
+    if not T > 0:
+        raise ValueError(f"horizon must be > 0, got {T}")
+    if not 0 < h <= T:
+        raise ValueError(f"output_step must be in (0, horizon], got {h}")
+    opts = solver_options(
+        scenario,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        max_step=max_step,
+        divergence_bound=divergence_bound,
+        max_nfev=max_nfev,
+    )
+    gains = resolve_gains(scenario, controller)
+    loop = ClosedLoop(scenario.plant, [make_controller(g) for g in gains])
+    t_grid = output_grid(T, h)
+    raw = integrate_reference(loop.rhs, loop.initial_state(), t_grid, opts)
+    info = {}
+    Ls = [g.L for g in gains if isinstance(g, DominationGains)]
+    if Ls:
+        info["domination_L"] = [g.L if isinstance(g, DominationGains) else None for g in gains]
+    return assemble_result(scenario, loop, raw, info)
+
+
+def solver_options(scenario: Scenario, **given) -> ReferenceOptions:
+    """Integrator settings: explicit arguments, else the scenario's ``[solver]``, else defaults."""
+    settings = dict(scenario.solver)
+    settings.update({k: v for k, v in given.items() if v is not None})
+    return ReferenceOptions(**settings)
+
+
+def output_grid(T: float, h: float) -> np.ndarray:
+    """``0, h, 2h, ..., T`` (T included even when not a multiple of h)."""
+    k = int(np.floor(T / h + 1e-9))
+    grid = np.round(np.arange(k + 1) * h, 12)
+    if T - grid[-1] > 1e-9 * max(1.0, T):
+        grid = np.append(grid, T)
+    return grid
+
+
+def assemble_result(
+    scenario: Scenario, loop: ClosedLoop, raw: RawTrajectory, info: dict
+) -> SimulationResult:
+    """Name the sampled states and add u, y, phi (recomputed from the states)."""
+    names = loop.state_names()
+    signals = {name: raw.X[:, k].copy() for k, name in enumerate(names)}
+    K, N = raw.t.size, loop.plant.N
+    U, Y, PHI = np.empty((K, N)), np.empty((K, N)), np.empty((K, N))
+    for r in range(K):
+        U[r], Y[r], PHI[r] = loop.outputs(float(raw.t[r]), raw.X[r])
+    for i in range(N):
+        signals[f"u{i + 1}"] = U[:, i]
+        signals[f"y{i + 1}"] = Y[:, i]
+        signals[f"phi{i + 1}"] = PHI[:, i]
+    failure = None
+    message = STATUS_MESSAGES[raw.status]
+    if raw.failure is not None:
+        f = dict(raw.failure)
+        idx = f.pop("index")
+        sub = loop.subsystem_of(idx) if idx is not None else None
+        sig = names[idx] if idx is not None else None
+        failure = {"subsystem": sub, "signal": sig, **f}
+        where = f"subsystem {sub}, signal {sig}" if sub is not None else "the integrator"
+        value = f" = {f['value']:.4g}" if f.get("value") is not None else ""
+        message = f"{raw.status}: {where}{value} at t = {f['time']:.6g} s: {f['cause']}"
+    return SimulationResult(
+        scenario=scenario.name,
+        controllers=tuple(c.kind for c in loop.controllers),
+        orders=loop.plant.orders,
+        t=raw.t.copy(),
+        signals=signals,
+        status=raw.status,
+        message=message,
+        stats=raw.stats,
+        info=info,
+        failure=failure,
+    )
