@@ -27,6 +27,8 @@ def list_scenarios() -> list[tuple[str, str]]:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """A shipped scenario by name (``"example1"``) or a ``.toml`` file by path."""
     key = str(name_or_path)
+    if key.startswith("ring:"):
+        return _ring(key)
     if key in SHIPPED:
         return load_toml(shipped_path(key))
     path = Path(key)
@@ -37,3 +39,17 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         "scenario",
         f"not a shipped scenario ({', '.join(SHIPPED)}) nor a .toml file",
     )
+
+
+def _ring(key: str) -> Scenario:
+    """``ring:N`` -> :func:`resilient_dsc.scenarios.ring.pendulum_ring` (N pendulums)."""
+    text = key.split(":", 1)[1]
+    try:
+        N = int(text)
+    except ValueError:
+        raise ScenarioError(key, "scenario", f"ring:N needs an integer N >= 2, got {text!r}") from None
+    if N < 2:
+        raise ScenarioError(key, "scenario", f"ring:N needs N >= 2, got {N}")
+    from .ring import pendulum_ring
+
+    return pendulum_ring(N)

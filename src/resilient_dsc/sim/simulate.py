@@ -94,10 +94,6 @@ def simulate(
         scenario = load_scenario(scenario)
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    if backend == "compiled":
-        raise NotImplementedError(
-            "backend='compiled' is not available in this release; use backend='reference'"
-        )
     T = scenario.horizon if horizon is None else float(horizon)
     h = scenario.output_step if output_step is None else float(output_step)
     if not T > 0:
@@ -116,12 +112,27 @@ def simulate(
     gains = resolve_gains(scenario, controller)
     loop = ClosedLoop(scenario.plant, [make_controller(g) for g in gains])
     t_grid = output_grid(T, h)
-    raw = integrate_reference(loop.rhs, loop.initial_state(), t_grid, opts)
+    if backend == "compiled":
+        raw = _compiled_backend()(loop, t_grid, opts)
+    else:
+        raw = integrate_reference(loop.rhs, loop.initial_state(), t_grid, opts)
     info = {}
     Ls = [g.L for g in gains if isinstance(g, DominationGains)]
     if Ls:
         info["domination_L"] = [g.L if isinstance(g, DominationGains) else None for g in gains]
     return assemble_result(scenario, loop, raw, info)
+
+
+def _compiled_backend():
+    """``integrate_compiled(loop, t_grid, opts) -> RawTrajectory`` of the compiled path."""
+    try:
+        from .compiled import integrate_compiled
+    except ImportError as exc:
+        raise InputError(
+            f"backend: 'compiled' needs Numba ({exc}); install it with "
+            "pip install 'resilient-dsc[fast]' or use backend='reference'"
+        ) from None
+    return integrate_compiled
 
 
 def solver_options(scenario: Scenario, **given) -> ReferenceOptions:
