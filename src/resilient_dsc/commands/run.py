@@ -34,6 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--output-step", type=positive, help="output grid step (s)")
     p.add_argument("--out", type=Path, help="output folder (default out/run-SCENARIO)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--backend", choices=("reference", "compiled"), default="reference",
+                   help="reference: SciPy (default); compiled: Numba fast path")
     p.add_argument("--method", choices=tuple(METHODS), help="integrator (default DOP853)")
     p.add_argument("--rtol", type=positive, help="relative tolerance (default 1e-10)")
     p.add_argument("--atol", type=positive, help="absolute tolerance (default 1e-12)")
@@ -49,6 +51,7 @@ def main(args: argparse.Namespace) -> int:
             controller=args.controller,
             horizon=args.horizon,
             output_step=args.output_step,
+            backend=args.backend,
             method=args.method,
             rtol=args.rtol,
             atol=args.atol,
