@@ -23,7 +23,9 @@ name or function) raises :class:`ExpressionError`.
 from __future__ import annotations
 
 import ast
+import io
 import math
+import tokenize
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -76,8 +78,10 @@ def _pow(a: float, b: float) -> float:
     """Real power; NaN (not a complex number) for a negative base and fractional exponent."""
     try:
         return math.pow(a, b)
-    except (ValueError, OverflowError):
-        return math.inf if abs(a) > 1 and b > 0 else math.nan
+    except ValueError:  # negative base, fractional exponent (or 0 ** negative)
+        return math.inf if a == 0 else math.nan
+    except OverflowError:
+        return math.inf
 
 
 #: name -> (arity, python implementation, source template used by :func:`emit`)
@@ -100,7 +104,7 @@ FUNCTIONS: dict[str, tuple[int, Callable[..., float], str]] = {
     "sign": (1, _sign, "_sign({0})"),
 }
 
-_BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**", ast.BitXor: "**"}
+_BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
 _UNOPS = {ast.USub: "-", ast.UAdd: "+"}
 
 
@@ -139,12 +143,32 @@ def parse(
         raise ExpressionError("empty expression")
     constants = dict(constants or {})
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        tree = ast.parse(_caret_to_power(text.strip()), mode="eval")
     except SyntaxError as exc:
         raise ExpressionError(f"syntax error at column {exc.offset}: {text.strip()!r}") from None
     except (ValueError, RecursionError, MemoryError):
         raise ExpressionError("expression cannot be parsed") from None
     return _convert(tree.body, set(variables), constants, hint, 0)
+
+
+def _caret_to_power(text: str) -> str:
+    """Rewrite the ``^`` operator token as ``**`` so it binds as power (``x^2 + 1``).
+
+    Python's ``^`` is XOR with a lower precedence than ``+``; rewriting the token (with
+    :mod:`tokenize`, so nothing but operator tokens is touched) gives the precedence users
+    mean. Tokenizing runs nothing.
+    """
+    if "^" not in text:
+        return text
+    try:
+        tokens = list(tokenize.generate_tokens(io.StringIO(text).readline))
+    except (tokenize.TokenError, SyntaxError, IndentationError):
+        return text  # ast.parse reports the syntax error
+    out = [
+        (tokenize.OP, "**") if tok.type == tokenize.OP and tok.string == "^" else tok[:2]
+        for tok in tokens
+    ]
+    return tokenize.untokenize(out).strip()
 
 
 def _convert(node: ast.AST, variables, constants, hint, depth: int) -> Expr:

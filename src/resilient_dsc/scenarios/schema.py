@@ -316,8 +316,14 @@ def _controller(table, pre: str, n: int, constants, fail) -> Gains:
     def num(key):
         return _number(table[key], f"{pre}.{key}", constants, fail)
 
+    lengths = {"b": n, "alpha": n, "k": n, "a": n, "c": n, "xhat0": n, "kappa": n - 1}
+
     def nums(key):
-        return _numbers(table[key], f"{pre}.{key}", constants, fail)
+        values = _numbers(table[key], f"{pre}.{key}", constants, fail)
+        if len(values) != lengths[key]:
+            fail(f"{pre}.{key}", f"expected {lengths[key]} values for n = {n} (len(x0)), "
+                 f"got {len(values)}")
+        return values
 
     try:
         if kind == "domination":
