@@ -1,0 +1,89 @@
+"""``resilient-dsc sweep SPEC.toml --out DIR``: a robustness sweep on Dask, resumable."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import Counter
+from pathlib import Path
+
+NAME = "sweep"
+HELP = "run a sweep spec (TOML) on a local Dask cluster or a scheduler; resumable"
+ORDER = 40
+
+
+def positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", type=Path, help="sweep spec (.toml), e.g. sweeps/example2_phi.toml")
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="output folder (results.parquet/, sweep.json, figures); rerun to resume",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="existing dask.distributed scheduler, e.g. tcp://127.0.0.1:8786 "
+        "(default: a LocalCluster on this machine)",
+    )
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=2,
+        help="LocalCluster worker processes, 1 thread each (default 2)",
+    )
+    p.add_argument("--no-plots", action="store_true", help="skip the maps and boundary figure")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def main(args: argparse.Namespace) -> int:
+    from ..errors import InputError
+    from ..sweep import sweep
+    from ..sweep.store import read_meta
+
+    if args.scheduler is not None and not args.scheduler.startswith(
+        ("tcp://", "tls://", "inproc://", "ucx://")
+    ):
+        raise InputError(
+            f"--scheduler: expected an address like tcp://host:port, got {args.scheduler!r}"
+        )
+    table = sweep(
+        args.spec,
+        out=args.out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        progress=not args.quiet,
+        plots=not args.no_plots,
+    )
+    counts = Counter(zip(table["controller"].to_pylist(), table["status"].to_pylist(), strict=True))
+    meta = read_meta(args.out) or {}
+    print(
+        f"{table.num_rows} rows in {args.out / 'results.parquet'} "
+        f"(backend {meta.get('backend')}, domination L = {meta.get('domination_L')})"
+    )
+    for controller in dict.fromkeys(table["controller"].to_pylist()):
+        parts = ", ".join(
+            f"{s} {counts[(controller, s)]}"
+            for s in ("stable", "unstable", "diverged", "failed")
+            if counts[(controller, s)]
+        )
+        print(f"  {controller:12s} {parts}")
+    sessions = meta.get("sessions") or []
+    if sessions and sessions[-1].get("runs_per_s"):
+        s = sessions[-1]
+        print(
+            f"last session: {s['todo_rows']} rows in {s['wall_s']:.1f} s on {s['workers']} "
+            f"worker(s): {s['runs_per_s']:.2f} runs/s ({s['rows_per_s']:.2f} rows/s)"
+        )
+    sys.stdout.flush()
+    return 0

@@ -1,0 +1,131 @@
+"""Running tasks on Dask: a LocalCluster by default, or an existing scheduler (issue 5).
+
+Failure handling:
+
+* a run that raises is a ``failed`` row (caught in :func:`~.run.run_one`);
+* a task that raises anyway is retried once by Dask (``retries=1``), then its rows are
+  ``failed`` with the exception's message;
+* a worker that dies mid-task: the scheduler reruns the task elsewhere. Our LocalCluster
+  sets ``distributed.scheduler.allowed-failures = 1``, so a task in flight when a worker dies
+  *twice* comes back as ``KilledWorker``; the driver then splits it into one task per run,
+  and a single run whose worker dies twice is recorded ``failed``, never retried forever.
+  (An external scheduler applies its own ``allowed-failures``, default 3.)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import uuid
+from collections.abc import Callable, Iterator
+
+from .run import RunPoint, RunSettings, ScenarioRef, failed_row, run_task
+
+Unit = tuple[RunPoint, str]
+ALLOWED_FAILURES = 1  #: worker deaths a task survives on our LocalCluster (2nd: KilledWorker)
+
+
+def default_batch_size(n_units: int, n_workers: int) -> int:
+    """Units per task: about 8 tasks per worker, at most 32 units, at least 1."""
+    return max(1, min(32, math.ceil(n_units / max(1, 8 * n_workers))))
+
+
+def batches(units: list[Unit], size: int) -> list[list[Unit]]:
+    return [units[k : k + size] for k in range(0, len(units), size)]
+
+
+@contextlib.contextmanager
+def local_cluster(n_workers: int) -> Iterator:
+    """A LocalCluster on loopback: ``n_workers`` processes, 1 thread each, no dashboard."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+        cluster = LocalCluster(
+            n_workers=n_workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+    try:
+        with Client(cluster) as client:
+            yield client
+    finally:
+        cluster.close()
+
+
+@contextlib.contextmanager
+def connect(address: str) -> Iterator:
+    """A client of an existing ``dask.distributed`` scheduler at ``address``."""
+    from distributed import Client
+
+    with Client(address, timeout="20s") as client:
+        yield client
+
+
+def n_workers_of(client) -> int:
+    try:
+        return max(1, len(client.scheduler_info().get("workers", {})))
+    except Exception:  # pragma: no cover - scheduler without info
+        return 1
+
+
+def run_units(
+    client,
+    ref: ScenarioRef,
+    settings: RunSettings,
+    units: list[Unit],
+    batch_size: int,
+    on_rows: Callable[[list[dict]], None],
+    task_fn: Callable = run_task,
+) -> None:
+    """Submit ``units`` in batches; hand each finished task's rows to ``on_rows``."""
+    from distributed import KilledWorker, as_completed
+    from distributed.client import FutureCancelledError
+
+    token = uuid.uuid4().hex[:8]
+    futures: dict = {}
+    counter = iter(range(10**12))
+
+    def submit(batch: list[Unit]):
+        fut = client.submit(
+            task_fn,
+            ref,
+            settings,
+            batch,
+            key=f"sweep-{token}-{next(counter)}",
+            retries=1,
+            pure=False,
+        )
+        futures[fut] = batch
+        return fut
+
+    pending = as_completed([submit(b) for b in batches(units, batch_size)])
+    for fut in pending:
+        batch = futures.pop(fut)
+        try:
+            rows = fut.result()
+        except KilledWorker:
+            if len(batch) > 1:  # isolate the run that kills workers
+                for unit in batch:
+                    pending.add(submit([unit]))
+                continue
+            point, controller = batch[0]
+            rows = [
+                failed_row(
+                    point,
+                    controller,
+                    "KilledWorker: the worker died twice while running this run; not retried",
+                )
+            ]
+        except Exception as exc:
+            if fut.status != "error" or isinstance(exc, FutureCancelledError):
+                raise  # lost scheduler, cancelled: stop here; the sweep resumes later
+            rows = [
+                failed_row(p, c, f"task failed twice: {type(exc).__name__}: {exc}")
+                for p, c in batch
+            ]
+        on_rows(rows)

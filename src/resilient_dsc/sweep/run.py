@@ -1,0 +1,254 @@
+"""One sweep run: base scenario + axis values -> simulation -> one result row (issue 5).
+
+Everything here runs on a worker and is independent of Dask and of any batch API: a task
+is a plain call of :func:`run_task` on a list of (run, controller) units.
+
+Metric aggregation over the subsystems of a run (from :meth:`SimulationResult.summary`):
+
+==================  =======================================================================
+``ultimate_bound``  max_i  max |x_{i,1}| over the last 5 s
+``settling_time``   max_i  settling time (None if any subsystem never settles)
+``iae_x1``          sum_i  integral of |x_{i,1}| (the total IAE of the network)
+``max_abs_u``       max_i  max |u_i|
+``final_Pihat_max`` max_i  final Pihat_i (None for controllers without adaptation)
+==================  =======================================================================
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from dataclasses import dataclass, replace
+from functools import lru_cache
+from typing import Any
+
+from ..control.gains import DominationGains, GainError, Gains, ProposedGains
+from ..errors import InputError
+from ..scenarios.expr import parse
+from ..scenarios.schema import Scenario
+
+#: result columns after the axis columns, in table order
+METRICS = ("ultimate_bound", "settling_time", "max_abs_u", "iae_x1", "final_Pihat_max")
+STATUSES = ("stable", "unstable", "diverged", "failed")
+
+
+@dataclass(frozen=True)
+class ScenarioRef:
+    """How a worker gets the base scenario: the TOML text itself, or a generated name."""
+
+    label: str  #: what the spec said (``example2``, a path, ``ring:4``)
+    text: str | None  #: the scenario file's text (None: ``ring:N``, built on the worker)
+    source: str  #: file name used in messages
+    stem: str = "scenario"
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """Everything a run needs besides its axis values (same for every run of a sweep)."""
+
+    horizon: float
+    output_step: float
+    stable_bound: float
+    backend: str
+    solver: tuple[tuple[str, Any], ...]
+    divergence_bound: float
+    max_nfev: int | None
+    domination_L: float | None  #: L for domination runs without their own L or gain.L
+    replaces_phi: bool
+
+
+@dataclass(frozen=True)
+class RunPoint:
+    """One parameter point: a stable id, its Monte Carlo sample index and its axis values."""
+
+    run_id: str
+    sample: int
+    values: tuple[tuple[str, float], ...]  #: (column, value), e.g. ("phi_phase_2", 1.3)
+
+    def get(self, name: str, default: float | None = None) -> float | None:
+        for k, v in self.values:
+            if k == name:
+                return v
+        return default
+
+
+@lru_cache(maxsize=8)
+def load_base(ref: ScenarioRef) -> Scenario:
+    """The base scenario of a sweep (cached per process)."""
+    if ref.text is None:
+        from ..scenarios import load_scenario
+
+        return load_scenario(ref.label)
+    from ..scenarios.schema import scenario_from_dict
+
+    return scenario_from_dict(tomllib.loads(ref.text), source=ref.source, default_name=ref.stem)
+
+
+# ----------------------------------------------------------------------------- building
+def gain_overrides(point: RunPoint) -> dict[str, dict[int | None, float]]:
+    """``gain.alpha[2] = v`` -> ``{"alpha": {2: v}}``; ``gain.D = v`` -> ``{"D": {None: v}}``."""
+    out: dict[str, dict[int | None, float]] = {}
+    for col, v in point.values:
+        if col.startswith("gain."):
+            name = col[5:]
+            index = None
+            if name.endswith("]"):
+                name, idx = name[:-1].split("[")
+                index = int(idx)
+            out.setdefault(name, {})[index] = v
+    return out
+
+
+def apply_gain(g: Gains, name: str, entries: dict[int | None, float], subsystem: int) -> Gains:
+    """``g`` with gain ``name`` set (all entries for key None, else entry j, 1-based)."""
+    if not hasattr(g, name):
+        return g  # e.g. gain.L on a proposed controller: not this controller's gain
+    current = getattr(g, name)
+    if isinstance(current, tuple):
+        vec = list(current)
+        for j in sorted(entries, key=lambda k: -1 if k is None else k):
+            if j is None:
+                vec = [entries[None]] * len(vec)
+            elif j > len(vec):
+                raise GainError(
+                    f"{name}[{j}]", f"subsystem {subsystem} has only {len(vec)} entries of {name}"
+                )
+            else:
+                vec[j - 1] = entries[j]
+        return replace(g, **{name: tuple(vec)})
+    return replace(g, **{name: entries[None]})
+
+
+def controller_gains(
+    base: Scenario, controller: str, overrides: dict, L: float | None
+) -> list[Gains]:
+    """Per-subsystem gains of ``controller`` with the sweep's gain axes applied.
+
+    ``domination``: the subsystem's own domination gains or the defaults of SPEC §6, with
+    ``L`` (from the gain rule, computed once per sweep on the driver) where none is given.
+    """
+    out: list[Gains] = []
+    for i, s in enumerate(base.subsystems, 1):
+        g = s.controller
+        if controller == "domination":
+            g = g if isinstance(g, DominationGains) else DominationGains(n=s.model.n)
+            if g.L is None and L is not None:
+                g = replace(g, L=L)
+        else:
+            if not isinstance(g, ProposedGains):
+                raise InputError(
+                    f"{base.source}: subsystems[{i}].controller: has domination gains only; "
+                    f"the {controller} controller needs D, b, alpha, ... in the scenario"
+                )
+            g = replace(g, adaptive=controller == "proposed")
+        for name, entries in overrides.items():
+            g = apply_gain(g, name, entries, i)
+        out.append(g)
+    return out
+
+
+def sensitivity_expr(a: float, w: float, p: float):
+    """phi_i(t) = 1 + a sin(w t + p) as an expression tree (numbers formatted here)."""
+    return parse(f"1 + {float(a)!r}*sin({float(w)!r}*t + {float(p)!r})", frozenset({"t"}))
+
+
+def run_scenario(base: Scenario, point: RunPoint, controller: str, settings: RunSettings):
+    """The scenario of one (run, controller): phi_i, x0 and gains replaced."""
+    scenario = base
+    if settings.replaces_phi:
+        a, w = point.get("phi_amplitude"), point.get("phi_frequency")
+        exprs = [
+            sensitivity_expr(a, w, point.get(f"phi_phase_{i}", 0.0)) for i in range(1, base.N + 1)
+        ]
+        scenario = scenario.with_sensitivities(exprs)
+    scale = point.get("x0_scale")
+    if scale is not None:
+        subs = tuple(
+            replace(s, model=replace(s.model, x0=tuple(scale * v for v in s.model.x0)))
+            for s in scenario.subsystems
+        )
+        scenario = scenario.replace(subsystems=subs)
+    gains = controller_gains(base, controller, gain_overrides(point), settings.domination_L)
+    return scenario.with_gains(gains)
+
+
+# ----------------------------------------------------------------------------- metrics
+def aggregate(summary: list[dict]) -> dict[str, float | None]:
+    """Network metrics of one run from its per-subsystem summary (module docstring)."""
+    settling = [s["settling_time"] for s in summary]
+    pihat = [s["final_Pihat"] for s in summary if s["final_Pihat"] is not None]
+    return {
+        "ultimate_bound": float(max(s["ultimate_bound"] for s in summary)),
+        "settling_time": None if any(v is None for v in settling) else float(max(settling)),
+        "max_abs_u": float(max(s["max_abs_u"] for s in summary)),
+        "iae_x1": float(sum(s["iae_x1"] for s in summary)),
+        "final_Pihat_max": float(max(pihat)) if pihat else None,
+    }
+
+
+def classify(result_status: str, ultimate_bound: float, stable_bound: float) -> str:
+    """``stable`` / ``unstable`` / ``diverged`` / ``failed`` of a finished simulation."""
+    if result_status == "ok":
+        return "stable" if ultimate_bound < stable_bound else "unstable"
+    if result_status in ("diverged", "nonfinite"):
+        return "diverged"
+    return "failed"
+
+
+def base_row(point: RunPoint, controller: str) -> dict[str, Any]:
+    return {
+        "run_id": point.run_id,
+        "controller": controller,
+        "sample": point.sample,
+        **dict(point.values),
+    }
+
+
+def failed_row(point: RunPoint, controller: str, message: str, wall_s: float = 0.0) -> dict:
+    """The row of a run that produced no result (exception, worker death)."""
+    row = base_row(point, controller)
+    row.update(status="failed", message=message, wall_s=wall_s)
+    row.update({m: None for m in METRICS})
+    return row
+
+
+def run_one(
+    base: Scenario, point: RunPoint, controller: str, settings: RunSettings
+) -> dict[str, Any]:
+    """Simulate one (run, controller) and return its result row (never raises)."""
+    from ..sim.simulate import simulate
+
+    t0 = time.perf_counter()
+    try:
+        scenario = run_scenario(base, point, controller, settings)
+        result = simulate(
+            scenario,
+            horizon=settings.horizon,
+            output_step=settings.output_step,
+            backend=settings.backend,
+            divergence_bound=settings.divergence_bound,
+            max_nfev=settings.max_nfev,
+            **dict(settings.solver),
+        )
+        metrics = aggregate(result.summary())
+    except Exception as exc:  # a failed run is data, never a crashed sweep
+        return failed_row(
+            point, controller, f"{type(exc).__name__}: {exc}", time.perf_counter() - t0
+        )
+    status = classify(result.status, metrics["ultimate_bound"], settings.stable_bound)
+    row = base_row(point, controller)
+    row.update(status=status, message="" if result.ok else result.message)
+    row.update({k: _finite_or_none(v) for k, v in metrics.items()})
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _finite_or_none(v):
+    return None if v is None or not math.isfinite(v) else v
+
+
+def run_task(ref: ScenarioRef, settings: RunSettings, units: list[tuple[RunPoint, str]]):
+    """One Dask task: run every (point, controller) of ``units`` in order; list of rows."""
+    base = load_base(ref)
+    return [run_one(base, point, controller, settings) for point, controller in units]

@@ -1,0 +1,435 @@
+"""Sweep specification: TOML data -> validated, frozen :class:`SweepSpec` (issue 5, item 1).
+
+A spec names a scenario, the controllers to compare, run settings, a full-factorial
+``[grid]`` and an optional Monte Carlo ``[random]`` table drawn on top of every grid point::
+
+    scenario = "example2"
+    controllers = ["proposed", "nonadaptive", "domination"]
+    horizon = 20.0
+    stable_bound = 0.05
+    [grid]
+    phi_amplitude = {start = 0.0, stop = 0.95, num = 20}
+    phi_frequency = {values = [0.5, 1.0, 2.0, 5.0, 10.0, 20.0]}
+    [random]
+    samples = 10
+    seed = 7
+    x0_scale = {uniform = [0.5, 1.5]}
+    phi_phase = {uniform = [0.0, 6.283185307179586]}
+
+Axes (see :data:`AXES` and :data:`GAIN_FIELDS`): ``phi_amplitude`` a and ``phi_frequency`` w
+replace every phi_i(t) by ``1 + a sin(w t + p_i)``; ``phi_phase`` is p_i (one value for
+every subsystem on the grid, one independent draw per subsystem in ``[random]``);
+``x0_scale`` multiplies every x_i(0); ``gain.<field>`` sets a controller gain of every
+subsystem (``gain.alpha[2]``: one entry of a vector gain, 1-based).
+
+The file is data: it is read with :mod:`tomllib`, every field is checked, nothing is
+evaluated. Every problem raises :class:`~resilient_dsc.errors.InputError` reading
+``FILE: FIELD: what is wrong`` before any worker starts.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+from ..scenarios.schema import CONTROLLER_TYPES
+
+#: plain axes: name -> one-line meaning (used in messages and docs)
+AXES: dict[str, str] = {
+    "phi_amplitude": "a in phi_i(t) = 1 + a*sin(w*t + p_i), 0 <= a < 1 (A3: phi_i > 0)",
+    "phi_frequency": "w (rad/s) in phi_i(t) = 1 + a*sin(w*t + p_i), w >= 0",
+    "phi_phase": "p_i (rad) in phi_i(t) = 1 + a*sin(w*t + p_i)",
+    "x0_scale": "factor multiplying every initial state x_i(0), >= 0",
+}
+
+#: gain fields -> (controller types that have it, vector?) (control/gains.py)
+GAIN_FIELDS: dict[str, tuple[tuple[str, ...], bool]] = {
+    "D": (("proposed", "nonadaptive"), False),
+    "b": (("proposed", "nonadaptive"), True),
+    "alpha": (("proposed", "nonadaptive"), True),
+    "kappa": (("proposed", "nonadaptive"), True),
+    "delta": (("proposed", "nonadaptive"), False),
+    "rho": (("proposed",), False),
+    "sigma": (("proposed", "nonadaptive"), False),
+    "k": (("proposed", "nonadaptive"), True),
+    "L": (("domination",), False),
+}
+
+_GAIN_AXIS = re.compile(r"^gain\.([A-Za-z]+)(?:\[(\d+)\])?$")
+_TOP_KEYS = {
+    "name",
+    "scenario",
+    "controllers",
+    "horizon",
+    "output_step",
+    "stable_bound",
+    "grid",
+    "random",
+    "backend",
+    "method",
+    "rtol",
+    "atol",
+    "max_step",
+    "divergence_bound",
+    "max_nfev",
+    "batch_size",
+}
+_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
+BACKEND_CHOICES = ("auto", "reference", "compiled")
+MAX_RUNS = 50_000_000  #: refuse specs beyond this many runs (a typo, not a study)
+
+
+@dataclass(frozen=True)
+class GridAxis:
+    """One ``[grid]`` axis: its values in the order given."""
+
+    name: str
+    values: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class RandomAxis:
+    """One ``[random]`` axis: ``uniform`` or ``loguniform`` on ``[low, high]``."""
+
+    name: str
+    dist: str  #: "uniform" | "loguniform"
+    low: float
+    high: float
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep (issue 5): what to run, over which axes, with which settings."""
+
+    name: str
+    scenario: str  #: shipped name or path of a scenario ``.toml``
+    controllers: tuple[str, ...]
+    horizon: float | None  #: None: the scenario's horizon
+    stable_bound: float  #: 'stable' = finished and max ultimate bound < this
+    grid: tuple[GridAxis, ...] = ()
+    random: tuple[RandomAxis, ...] = ()
+    samples: int = 1  #: Monte Carlo draws per grid point (1 when no ``[random]``)
+    seed: int = 0
+    output_step: float | None = None
+    backend: str = "auto"
+    solver: tuple[tuple[str, Any], ...] = ()  #: method, rtol, atol, max_step overrides
+    divergence_bound: float = 1e6
+    max_nfev: int | None = None
+    batch_size: int | None = None  #: (run, controller) pairs per task; None: automatic
+    source: str = "<dict>"
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        """Every axis, grid first then random, in spec order."""
+        return tuple(a.name for a in self.grid) + tuple(a.name for a in self.random)
+
+    @property
+    def n_grid(self) -> int:
+        return math.prod(len(a.values) for a in self.grid)
+
+    @property
+    def n_runs(self) -> int:
+        return self.n_grid * self.samples
+
+    @property
+    def replaces_phi(self) -> bool:
+        """True when the spec varies phi_i (else the scenario's own phi_i are kept)."""
+        return any(n.startswith("phi_") for n in self.axis_names)
+
+    def grid_values(self, name: str) -> tuple[float, ...] | None:
+        for a in self.grid:
+            if a.name == name:
+                return a.values
+        return None
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read and validate a sweep spec file (TOML)."""
+    path = Path(path)
+    src = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{src}: file: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{src}: file: cannot be read: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{src}: toml: not valid TOML: {exc}") from None
+    spec = spec_from_dict(data, source=src, default_name=path.stem)
+    return _relative_scenario(spec, path)
+
+
+def _relative_scenario(spec: SweepSpec, path: Path) -> SweepSpec:
+    """A scenario path in a spec file is relative to that file (unless it is a shipped name)."""
+    from dataclasses import replace
+
+    from ..scenarios.registry import SHIPPED
+
+    s = spec.scenario
+    if s in SHIPPED or s.startswith("ring:") or Path(s).is_absolute():
+        return spec
+    candidate = path.parent / s
+    return replace(spec, scenario=str(candidate)) if candidate.exists() else spec
+
+
+def spec_from_dict(
+    data: Mapping[str, Any], *, source: str = "<dict>", default_name: str = "sweep"
+) -> SweepSpec:
+    """Validate a parsed spec table (the TOML layout) into a :class:`SweepSpec`."""
+
+    def fail(fld: str, msg: str):
+        raise InputError(f"{source}: {fld}: {msg}")
+
+    if not isinstance(data, Mapping):
+        fail("file", "top level must be a table")
+    for key in data:
+        if key not in _TOP_KEYS:
+            fail(key, f"unknown field (known: {', '.join(sorted(_TOP_KEYS))})")
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name.strip():
+        fail("name", f"must be a non-empty string, got {name!r}")
+    scenario = data.get("scenario")
+    if scenario is None:
+        fail("scenario", "missing: a shipped name (example1, example2) or a .toml path")
+    if not isinstance(scenario, str) or not scenario.strip():
+        fail("scenario", f"must be a non-empty string, got {scenario!r}")
+    controllers = _controllers(data.get("controllers", list(CONTROLLER_TYPES)), fail)
+    horizon = data.get("horizon")
+    if horizon is not None:
+        horizon = _positive(horizon, "horizon", fail)
+    output_step = data.get("output_step")
+    if output_step is not None:
+        output_step = _positive(output_step, "output_step", fail)
+        if horizon is not None and output_step > horizon:
+            fail("output_step", f"must be <= horizon = {horizon}, got {output_step}")
+    if "stable_bound" not in data:
+        fail("stable_bound", "missing: a run is 'stable' if ultimate_bound < stable_bound")
+    stable_bound = _positive(data["stable_bound"], "stable_bound", fail)
+    backend = data.get("backend", "auto")
+    if backend not in BACKEND_CHOICES:
+        fail("backend", f"must be one of {', '.join(BACKEND_CHOICES)}, got {backend!r}")
+    solver: dict[str, Any] = {}
+    if "method" in data:
+        if data["method"] not in _METHODS:
+            fail("method", f"must be one of {', '.join(_METHODS)}, got {data['method']!r}")
+        solver["method"] = data["method"]
+    for key in ("rtol", "atol", "max_step"):
+        if key in data:
+            solver[key] = _positive(data[key], key, fail)
+    divergence_bound = _positive(data.get("divergence_bound", 1e6), "divergence_bound", fail)
+    max_nfev = data.get("max_nfev")
+    if max_nfev is not None:
+        max_nfev = _count(max_nfev, "max_nfev", fail, lo=1)
+    batch_size = data.get("batch_size")
+    if batch_size is not None:
+        batch_size = _count(batch_size, "batch_size", fail, lo=1)
+
+    grid_table = data.get("grid", {})
+    if not isinstance(grid_table, Mapping):
+        fail("grid", "must be a table of axis = {start, stop, num} or {values = [...]}")
+    grid = tuple(_grid_axis(k, v, fail) for k, v in grid_table.items())
+    random_table = data.get("random", {})
+    if not isinstance(random_table, Mapping):
+        fail("random", "must be a table with samples, seed and axis = {uniform = [lo, hi]}")
+    samples, seed, random = 1, 0, ()
+    if random_table:
+        samples = _count(random_table.get("samples"), "random.samples", fail, lo=1)
+        seed = _count(random_table.get("seed", 0), "random.seed", fail, lo=0)
+        random = tuple(
+            _random_axis(k, v, fail)
+            for k, v in random_table.items()
+            if k not in ("samples", "seed")
+        )
+        if not random:
+            fail("random", "has samples but no axis: add e.g. x0_scale = {uniform = [0.5, 1.5]}")
+    names = [a.name for a in grid] + [a.name for a in random]
+    for n in names:
+        if names.count(n) > 1:
+            fail(f"random.{n}", "is also a [grid] axis: give each axis in one table only")
+    phi = {"phi_amplitude", "phi_frequency"}
+    if any(n.startswith("phi_") for n in names) and not phi <= set(names):
+        missing = ", ".join(sorted(phi - set(names)))
+        fail("grid", f"varying phi_i needs both phi_amplitude and phi_frequency; missing {missing}")
+    for n in names:
+        m = _GAIN_AXIS.match(n)
+        if m:
+            owners = GAIN_FIELDS[m.group(1)][0]
+            if not set(owners) & set(controllers):
+                where = "grid" if n in grid_table else "random"
+                fail(
+                    f"{where}.{n}",
+                    f"gain {m.group(1)!r} belongs to {', '.join(owners)} but controllers = "
+                    f"{list(controllers)}",
+                )
+    spec = SweepSpec(
+        name=name.strip(),
+        scenario=scenario.strip(),
+        controllers=controllers,
+        horizon=horizon,
+        stable_bound=stable_bound,
+        grid=grid,
+        random=random,
+        samples=samples,
+        seed=seed,
+        output_step=output_step,
+        backend=backend,
+        solver=tuple(sorted(solver.items())),
+        divergence_bound=divergence_bound,
+        max_nfev=max_nfev,
+        batch_size=batch_size,
+        source=source,
+    )
+    if spec.n_runs > MAX_RUNS:
+        fail("grid", f"{spec.n_runs} runs exceed the limit of {MAX_RUNS}; split the sweep")
+    return spec
+
+
+# ----------------------------------------------------------------------------- fields
+def _controllers(value, fail) -> tuple[str, ...]:
+    if not isinstance(value, list) or not value:
+        fail("controllers", f"must be a non-empty list of {', '.join(CONTROLLER_TYPES)}")
+    for c in value:
+        if c not in CONTROLLER_TYPES:
+            fail("controllers", f"must be from {', '.join(CONTROLLER_TYPES)}, got {c!r}")
+    if len(set(value)) != len(value):
+        fail("controllers", f"lists a controller twice: {value}")
+    return tuple(value)
+
+
+def _number(value, fld: str, fail) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        fail(fld, f"expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        fail(fld, f"must be finite, got {v}")
+    return v
+
+
+def _positive(value, fld: str, fail) -> float:
+    v = _number(value, fld, fail)
+    if not v > 0:
+        fail(fld, f"must be > 0, got {v}")
+    return v
+
+
+def _count(value, fld: str, fail, *, lo: int) -> int:
+    if value is None:
+        fail(fld, "missing: an integer")
+    if isinstance(value, bool) or not isinstance(value, int):
+        fail(fld, f"expected an integer, got {value!r}")
+    if value < lo:
+        fail(fld, f"must be >= {lo}, got {value}")
+    return int(value)
+
+
+def _axis_name(name: str, fld: str, fail) -> str:
+    if name in AXES:
+        return name
+    m = _GAIN_AXIS.match(name)
+    if m:
+        fieldname, index = m.group(1), m.group(2)
+        if fieldname not in GAIN_FIELDS:
+            fail(fld, f"unknown gain {fieldname!r} (known: {', '.join(GAIN_FIELDS)})")
+        if index is not None:
+            if not GAIN_FIELDS[fieldname][1]:
+                fail(fld, f"gain {fieldname!r} is a scalar; write gain.{fieldname} without [j]")
+            if int(index) < 1:
+                fail(fld, "gain entries are 1-based: [1] is the first")
+        return name
+    known = ", ".join([*AXES, "gain.<field>"])
+    fail(fld, f"unknown axis (known: {known})")
+
+
+def _check_value(name: str, v: float, fld: str, fail) -> None:
+    """Per-axis range rules (gains are checked against the scenario in :mod:`.runs`)."""
+    if name == "phi_amplitude" and not 0 <= v < 1:
+        fail(
+            fld,
+            f"phi amplitude must be in [0, 1), got {v}: phi_i = 1 + a*sin(...) must stay > 0 "
+            "(assumption A3)",
+        )
+    if name == "phi_frequency" and v < 0:
+        fail(fld, f"phi frequency must be >= 0 rad/s, got {v}")
+    if name == "x0_scale" and v < 0:
+        fail(fld, f"x0 scale must be >= 0, got {v}")
+    if name.startswith("gain.") and not v > 0:
+        fail(fld, f"gains must be > 0, got {v}")
+
+
+def _grid_axis(name: str, table, fail) -> GridAxis:
+    fld = f"grid.{name}"
+    _axis_name(name, fld, fail)
+    if isinstance(table, int | float) and not isinstance(table, bool):
+        table = {"values": [table]}
+    if not isinstance(table, Mapping):
+        fail(fld, "must be {start = ..., stop = ..., num = ...} or {values = [...]}")
+    keys = set(table)
+    if keys == {"values"}:
+        raw = table["values"]
+        if not isinstance(raw, list) or not raw:
+            fail(f"{fld}.values", "must be a non-empty list of numbers")
+        values = tuple(_number(v, f"{fld}.values[{j}]", fail) for j, v in enumerate(raw, 1))
+        if len(set(values)) != len(values):
+            fail(f"{fld}.values", f"lists a value twice: {list(values)}")
+    elif keys in ({"start", "stop", "num"}, {"start", "stop", "num", "scale"}):
+        start = _number(table["start"], f"{fld}.start", fail)
+        stop = _number(table["stop"], f"{fld}.stop", fail)
+        num = _count(table["num"], f"{fld}.num", fail, lo=1)
+        scale = table.get("scale", "linear")
+        if scale not in ("linear", "log"):
+            fail(f"{fld}.scale", f"must be 'linear' or 'log', got {scale!r}")
+        if num > 1 and not stop > start:
+            fail(fld, f"needs start < stop for num = {num}, got start = {start}, stop = {stop}")
+        if num == 1 and start != stop:
+            fail(fld, f"num = 1 needs start == stop (got {start}, {stop}); or use values")
+        if scale == "log" and not start > 0:
+            fail(f"{fld}.start", f"a log scale needs start > 0, got {start}")
+        values = _spaced(start, stop, num, scale)
+    else:
+        fail(fld, f"must have keys start, stop, num (optional scale) or values; got {sorted(keys)}")
+    for j, v in enumerate(values, 1):
+        _check_value(name, v, f"{fld}" if len(values) == 1 else f"{fld}[{j}]", fail)
+    return GridAxis(name, values)
+
+
+def _spaced(start: float, stop: float, num: int, scale: str) -> tuple[float, ...]:
+    """``num`` values from start to stop inclusive, linear or logarithmic (numpy semantics)."""
+    import numpy as np
+
+    if num == 1:
+        return (start,)
+    if scale == "log":
+        vals = np.logspace(math.log10(start), math.log10(stop), num)
+        vals[0], vals[-1] = start, stop
+    else:
+        vals = np.linspace(start, stop, num)
+    return tuple(float(v) for v in vals)
+
+
+def _random_axis(name: str, table, fail) -> RandomAxis:
+    fld = f"random.{name}"
+    _axis_name(name, fld, fail)
+    if not isinstance(table, Mapping) or len(table) != 1:
+        fail(fld, "must be {uniform = [low, high]} or {loguniform = [low, high]}")
+    ((dist, bounds),) = table.items()
+    if dist not in ("uniform", "loguniform"):
+        fail(fld, f"unknown distribution {dist!r} (known: uniform, loguniform)")
+    if not isinstance(bounds, list) or len(bounds) != 2:
+        fail(f"{fld}.{dist}", f"must be [low, high], got {bounds!r}")
+    low = _number(bounds[0], f"{fld}.{dist}[1]", fail)
+    high = _number(bounds[1], f"{fld}.{dist}[2]", fail)
+    if not high > low:
+        fail(f"{fld}.{dist}", f"needs low < high, got [{low}, {high}]")
+    if dist == "loguniform" and not low > 0:
+        fail(f"{fld}.{dist}", f"loguniform needs low > 0, got {low}")
+    _check_value(name, low, f"{fld}.{dist}[1]", fail)
+    _check_value(name, high, f"{fld}.{dist}[2]", fail)
+    return RandomAxis(name, dist, low, high)
