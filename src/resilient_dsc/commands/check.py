@@ -86,6 +86,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the Sobol sequence (default 0)")
     p.add_argument(
+        "--starts",
+        type=_positive_int,
+        default=8,
+        help="local maximisations per psi_i,m from the worst samples (default 8)",
+    )
+    p.add_argument(
         "--u-max",
         type=_u_max,
         metavar="U[,U2,...]",
@@ -121,6 +127,7 @@ def main(args: argparse.Namespace) -> int:
         scenario,
         samples=args.samples,
         seed=args.seed,
+        starts=args.starts,
         u_max=u_max,
         box=dict(args.box) or None,
         progress=progress,

@@ -42,6 +42,7 @@ from .vector import evaluate_array
 DEN_FLOOR = 1e-6  #: floor on the A2 denominator (see module docstring)
 REL_TOL = 1e-9  #: relative tolerance before a given k counts as violated
 FD_STEP = 1e-7  #: central-difference step in the unit cube for the local maximisation
+MAXITER = 50  #: L-BFGS-B iterations per start (the ratio has kinks: more rarely pays)
 
 Box = Mapping[str, tuple[float, float]]  #: variable name -> (lo, hi)
 
@@ -178,7 +179,7 @@ def estimate_k(
                 jac=True,
                 method="L-BFGS-B",
                 bounds=[(0.0, 1.0)] * d,
-                options={"maxiter": 200},
+                options={"maxiter": MAXITER},
             )
             zf = np.clip(res.x, 0, 1)
             rf, _, _ = _ratio(expr, env_of(zf[None, :]), den_names, 1)

@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
+from scipy.optimize import brentq, minimize_scalar
 
 from ..errors import InputError
 from ..scenarios.expr import Expr, diff
@@ -77,6 +77,26 @@ def _refine(f, t: np.ndarray, v: np.ndarray, sign: float) -> tuple[float, float]
     return best_t, best_v
 
 
+def _first_touch(f, t: np.ndarray, v: np.ndarray) -> float:
+    """Earliest time with ``phi <= TOUCH_TOL``: a root between grid points (crossing) or a
+    refined grid local minimum (touching), whichever comes first."""
+    below = np.flatnonzero(v <= TOUCH_TOL)
+    t_cross = float(t[below[0]]) if below.size else float("inf")
+    if below.size and below[0] > 0:
+        k = below[0]
+        t_cross = float(brentq(lambda s: f(s) - TOUCH_TOL, t[k - 1], t[k], xtol=1e-14))
+    inner = np.flatnonzero((v[1:-1] <= v[:-2]) & (v[1:-1] <= v[2:])) + 1
+    for k in inner:
+        if t[k - 1] >= t_cross:
+            break
+        res = minimize_scalar(
+            f, bounds=(t[k - 1], t[k + 1]), method="bounded", options={"xatol": 1e-12}
+        )
+        if f(float(res.x)) <= TOUCH_TOL:
+            return min(float(res.x), t_cross)
+    return t_cross
+
+
 def sensitivity_bounds(
     phi: Expr, i: int, horizon: float, *, source: str = "<scenario>", points: int | None = None
 ) -> A3Bounds:
@@ -114,11 +134,10 @@ def sensitivity_bounds(
     else:
         t_d, v_d = float(t[np.argmax(~np.isfinite(dv))]), float("inf")
     if v_min <= TOUCH_TOL:
-        first = t[np.argmax(v <= TOUCH_TOL)] if (v <= TOUCH_TOL).any() else t_min
+        t_first = _first_touch(f, t, v)
         raise A3Error(
             f"{source}: {field}: phi_{i}(t) reaches {v_min:.6g} <= 0 at t = {t_min:.6g} s "
-            f"(first at t = {float(first):.6g} s on the check grid); A3 needs phi_{i}(t) > 0 on "
-            "the whole horizon: a sensitivity that touches or crosses zero loses the output "
-            "(and its sign)"
+            f"(first at t = {t_first:.6g} s); A3 needs phi_{i}(t) > 0 on the whole horizon: "
+            "a sensitivity that touches or crosses zero loses the output (and its sign)"
         )
     return A3Bounds(i, v_min, t_min, v_max, t_max, v_d, t_d)

@@ -47,15 +47,22 @@ def P_s(b: Sequence[float]) -> np.ndarray:
     """Solution ``P`` of ``A_s^T P + P A_s = -I`` (6), symmetric positive definite.
 
     :func:`scipy.linalg.solve_continuous_lyapunov` solves ``a X + X a^H = q``; it is called
-    with ``a = A_s^T`` and ``q = -I``. The result is symmetrised (it is symmetric up to
-    rounding). Raises ``ValueError`` if ``A_s`` is not Hurwitz (then no such ``P`` exists).
+    with ``a = A_s^T`` and ``q = -I``, followed by one step of iterative refinement (solve
+    for the correction from the residual), which matters for slow poles where ``||P_s||`` is
+    large. The result is symmetrised (it is symmetric up to rounding). Raises ``ValueError``
+    if ``A_s`` is not Hurwitz (then no such ``P`` exists).
     """
     A = A_s(b)
     poles = np.linalg.eigvals(A)
     if np.max(poles.real) >= 0:
         raise ValueError(f"b = {list(_b(b))}: A_s is not Hurwitz (poles {poles}); no P_s exists")
-    P = solve_continuous_lyapunov(A.T, -np.eye(A.shape[0]))
-    return 0.5 * (P + P.T)
+    eye = np.eye(A.shape[0])
+    P = solve_continuous_lyapunov(A.T, -eye)
+    P = 0.5 * (P + P.T)
+    R = A.T @ P + P @ A + eye  # residual; the correction dP solves A^T dP + dP A = -R
+    dP = solve_continuous_lyapunov(A.T, -R)
+    P = P + 0.5 * (dP + dP.T)
+    return P
 
 
 def lyapunov_residual(b: Sequence[float], P: np.ndarray | None = None) -> float:
