@@ -1,0 +1,172 @@
+"""``simulate_realloop``: a scenario with sample period, sensors, actuators or faults.
+
+:func:`resilient_dsc.sim.simulate` dispatches here when the scenario (or its keywords) asks for
+anything beyond the ideal continuous loop; the result is an ordinary
+:class:`~resilient_dsc.sim.result.SimulationResult` with the same signals (``u{i}`` is the
+*applied* input, piecewise constant for sampled data), plus ``ucmd{i}`` (commanded input) and,
+for sampled data, ``ymeas{i}`` (the sample the controller read).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..control import DominationGains, make_controller
+from ..errors import InputError
+from ..scenarios import Scenario, load_scenario
+from ..sim.reference import integrate_reference
+from ..sim.result import STATUS_MESSAGES, SimulationResult
+from ..sim.simulate import assemble_result, output_grid, resolve_gains, solver_options
+from .loop import DeviceClosedLoop, integrate_sampled
+from .options import RealLoopSpec, realloop_spec
+
+
+def ideal_scenario(scenario: Scenario) -> Scenario:
+    """``scenario`` without its real-loop options (used for the domination gain rule, which
+    designs for the ideal continuous loop)."""
+    opts = tuple((k, v) for k, v in scenario.options if k != "realloop")
+    return scenario.replace(options=opts)
+
+
+def effective_spec(
+    scenario: Scenario,
+    *,
+    sample_period: float | None = None,
+    u_max: float | None = None,
+    quantum: float | None = None,
+    noise: Mapping[str, Any] | None = None,
+) -> RealLoopSpec:
+    """The scenario's :class:`RealLoopSpec` after the global overrides; errors name the field."""
+    try:
+        return realloop_spec(scenario).with_overrides(
+            sample_period=sample_period, u_max=u_max, quantum=quantum, noise=noise
+        )
+    except ValueError as exc:
+        raise InputError(f"{scenario.source}: {exc}") from None
+
+
+def simulate_realloop(
+    scenario: Scenario | str | Path,
+    *,
+    controller: str | None = None,
+    horizon: float | None = None,
+    output_step: float | None = None,
+    method: str | None = None,
+    rtol: float | None = None,
+    atol: float | None = None,
+    max_step: float | None = None,
+    divergence_bound: float | None = None,
+    max_nfev: int | None = None,
+    sample_period: float | None = None,
+    u_max: float | None = None,
+    quantum: float | None = None,
+    noise: Mapping[str, Any] | None = None,
+) -> SimulationResult:
+    """Run ``scenario`` with its devices (see :mod:`resilient_dsc.realloop`).
+
+    Arguments as :func:`resilient_dsc.sim.simulate`, plus global overrides for every
+    subsystem: ``sample_period`` (s), ``u_max``, ``quantum`` and ``noise``
+    (``{"std": ..., "seed": ..., "kind": "white"|"colored", "tau": ...}``; subsystem i gets
+    seed ``seed + i - 1``). Noise and quantisation act at the samples, so they need a sample
+    period. Never raises on divergence: check ``result.status``.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    spec = effective_spec(
+        scenario, sample_period=sample_period, u_max=u_max, quantum=quantum, noise=noise
+    )
+    T = scenario.horizon if horizon is None else float(horizon)
+    h = scenario.output_step if output_step is None else float(output_step)
+    if not T > 0:
+        raise ValueError(f"horizon must be > 0, got {T}")
+    if not 0 < h <= T:
+        raise ValueError(f"output_step must be in (0, horizon], got {h}")
+    opts = solver_options(
+        scenario,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        max_step=max_step,
+        divergence_bound=divergence_bound,
+        max_nfev=max_nfev,
+    )
+    base = ideal_scenario(scenario)
+    gains = resolve_gains(base, controller)
+    controllers = [make_controller(g) for g in gains]
+    t_grid = output_grid(T, h)
+    info: dict[str, Any] = {
+        "realloop": spec.describe(),
+        "sample_period": spec.sample_period,
+        "u_max": [a.u_max for a in spec.actuators],
+    }
+    if any(isinstance(g, DominationGains) for g in gains):
+        info["domination_L"] = [g.L if isinstance(g, DominationGains) else None for g in gains]
+    if spec.sample_period is None:
+        if not all(s.ideal for s in spec.sensors):
+            raise InputError(
+                f"{scenario.source}: sample_period: noise and quantisation act at the samples; "
+                "give sample_period (or --sample-period) to use them"
+            )
+        loop = DeviceClosedLoop(scenario.plant, controllers, spec)
+        raw = integrate_reference(loop.rhs, loop.initial_state(), t_grid, opts)
+        result = assemble_result(scenario, loop, raw, info)
+        ucmd = _commanded(loop, raw.t, raw.X)
+        result.signals.update({f"ucmd{i + 1}": ucmd[:, i] for i in range(loop.plant.N)})
+        return result
+    from ..sim.closed_loop import ClosedLoop
+
+    loop = ClosedLoop(scenario.plant, controllers)
+    raw = integrate_sampled(loop, spec, t_grid, opts)
+    return _sampled_result(scenario, loop, raw, info)
+
+
+def _commanded(loop: DeviceClosedLoop, t: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """Commanded (unsaturated) inputs on the output grid of a continuous device run."""
+    N = loop.plant.N
+    out = np.empty((t.size, N))
+    scratch = np.empty(loop.n_states)
+    for r in range(t.size):
+        y = loop.measurements(float(t[r]), X[r])
+        for i, c in enumerate(loop.controllers):
+            sl = loop._slices[i]
+            out[r, i] = c.rhs(float(t[r]), y[i], X[r, sl], scratch[sl])
+    return out
+
+
+def _sampled_result(scenario: Scenario, loop, raw, info: dict) -> SimulationResult:
+    names = loop.state_names()
+    signals = {name: raw.X[:, k].copy() for k, name in enumerate(names)}
+    N = loop.plant.N
+    for i in range(N):
+        signals[f"u{i + 1}"] = raw.held["u"][:, i].copy()
+        signals[f"y{i + 1}"] = raw.held["y"][:, i].copy()
+        signals[f"phi{i + 1}"] = raw.held["phi"][:, i].copy()
+        signals[f"ucmd{i + 1}"] = raw.held["ucmd"][:, i].copy()
+        signals[f"ymeas{i + 1}"] = raw.held["ymeas"][:, i].copy()
+    failure = None
+    message = STATUS_MESSAGES[raw.status]
+    if raw.failure is not None:
+        f = dict(raw.failure)
+        idx = f.pop("index")
+        sub = loop.subsystem_of(idx) if idx is not None else None
+        sig = names[idx] if idx is not None else None
+        failure = {"subsystem": sub, "signal": sig, **f}
+        where = f"subsystem {sub}, signal {sig}" if sub is not None else "the integrator"
+        value = f" = {f['value']:.4g}" if f.get("value") is not None else ""
+        message = f"{raw.status}: {where}{value} at t = {f['time']:.6g} s: {f['cause']}"
+    return SimulationResult(
+        scenario=scenario.name,
+        controllers=tuple(c.kind for c in loop.controllers),
+        orders=loop.plant.orders,
+        t=raw.t.copy(),
+        signals=signals,
+        status=raw.status,
+        message=message,
+        stats=raw.stats,
+        info=info,
+        failure=failure,
+    )
