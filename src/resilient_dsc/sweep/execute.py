@@ -7,9 +7,10 @@ Failure handling:
   ``failed`` with the exception's message;
 * a worker that dies mid-task: the scheduler reruns the task elsewhere. Our LocalCluster
   sets ``distributed.scheduler.allowed-failures = 1``, so a task in flight when a worker dies
-  *twice* comes back as ``KilledWorker``; the driver then splits it into one task per run,
-  and a single run whose worker dies twice is recorded ``failed``, never retried forever.
-  (An external scheduler applies its own ``allowed-failures``, default 3.)
+  *twice* comes back as ``KilledWorker``; its runs are quarantined and, after the main pass,
+  rerun one task at a time, alone on the cluster; a run whose worker dies twice while it
+  runs alone is recorded ``failed``, never retried forever. (An external scheduler applies
+  its own ``allowed-failures``, default 3.)
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def batches(units: list[Unit], size: int) -> list[list[Unit]]:
 
 @contextlib.contextmanager
 def local_cluster(n_workers: int) -> Iterator:
-    """A LocalCluster on loopback: ``n_workers`` processes, 1 thread each, no dashboard."""
+    """A LocalCluster on loopback: ``n_workers`` processes, 1 thread each."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -47,7 +48,7 @@ def local_cluster(n_workers: int) -> Iterator:
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address=None,
+            dashboard_address=":0",  # an ephemeral port: never collides with 8787
             silence_logs=logging.ERROR,
         )
     try:
@@ -82,50 +83,53 @@ def run_units(
     on_rows: Callable[[list[dict]], None],
     task_fn: Callable = run_task,
 ) -> None:
-    """Submit ``units`` in batches; hand each finished task's rows to ``on_rows``."""
+    """Submit ``units`` in batches; hand each finished task's rows to ``on_rows``.
+
+    Tasks that come back as ``KilledWorker`` are quarantined: after the main pass their
+    units run one task at a time, alone on the cluster, so a second worker death can be
+    blamed on the one run in flight (recorded ``failed``), not on its neighbours.
+    """
     from distributed import KilledWorker, as_completed
     from distributed.client import FutureCancelledError
 
     token = uuid.uuid4().hex[:8]
-    futures: dict = {}
     counter = iter(range(10**12))
 
     def submit(batch: list[Unit]):
-        fut = client.submit(
-            task_fn,
-            ref,
-            settings,
-            batch,
-            key=f"sweep-{token}-{next(counter)}",
-            retries=1,
-            pure=False,
-        )
-        futures[fut] = batch
-        return fut
+        key = f"sweep-{token}-{next(counter)}"
+        return client.submit(task_fn, ref, settings, batch, key=key, retries=1, pure=False)
 
-    pending = as_completed([submit(b) for b in batches(units, batch_size)])
-    for fut in pending:
-        batch = futures.pop(fut)
+    def outcome(fut, batch: list[Unit], alone: bool) -> list[dict] | None:
         try:
-            rows = fut.result()
+            return fut.result()
         except KilledWorker:
-            if len(batch) > 1:  # isolate the run that kills workers
-                for unit in batch:
-                    pending.add(submit([unit]))
-                continue
-            point, controller = batch[0]
-            rows = [
+            if not alone:
+                return None  # quarantine
+            p, c = batch[0]
+            return [
                 failed_row(
-                    point,
-                    controller,
-                    "KilledWorker: the worker died twice while running this run; not retried",
+                    p,
+                    c,
+                    "KilledWorker: the worker died twice while running this run alone; not retried",
                 )
             ]
         except Exception as exc:
             if fut.status != "error" or isinstance(exc, FutureCancelledError):
                 raise  # lost scheduler, cancelled: stop here; the sweep resumes later
-            rows = [
+            return [
                 failed_row(p, c, f"task failed twice: {type(exc).__name__}: {exc}")
                 for p, c in batch
             ]
-        on_rows(rows)
+
+    futures = {submit(b): b for b in batches(units, batch_size)}
+    quarantine: list[Unit] = []
+    for fut in as_completed(list(futures)):
+        batch = futures.pop(fut)
+        rows = outcome(fut, batch, alone=False)
+        if rows is None:
+            quarantine.extend(batch)
+        else:
+            on_rows(rows)
+    for unit in quarantine:
+        fut = submit([unit])
+        on_rows(outcome(fut, [unit], alone=True))
