@@ -116,3 +116,18 @@ def test_argparse_errors_exit_2(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["check", "example2", "--samples", "0"])
     assert exc.value.code == 2
+
+
+@pytest.mark.slow
+def test_default_box_from_simulation(capsys):
+    """Without --u-max the input range comes from one simulation of the scenario."""
+    from resilient_dsc import simulate
+
+    code, out, err = _run(capsys, "example2", "--json", "--samples", "64", "--starts", "1")
+    assert code == 0 and "simulating" in err
+    d = json.loads(out)
+    r = simulate(load_scenario("example2"))
+    for i in (1, 2, 3):
+        umax = float(abs(r[f"u{i}"]).max())
+        assert d["a2_box"][f"u{i}"] == pytest.approx([-umax, umax])
+    assert "reference simulation" in d["a2_box_origin"]

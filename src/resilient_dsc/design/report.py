@@ -193,7 +193,7 @@ def simulated_u_max(scenario: Scenario) -> tuple[list[float], str]:
         u = np.asarray(result[f"u{i}"], dtype=float)
         u = u[np.isfinite(u)]
         out.append(float(np.max(np.abs(u))) if u.size else 1.0)
-    how = f"u_i within max |u_i| of a reference simulation of the scenario ({result.status})"
+    how = f"u_i within max |u_i| of a reference simulation of the scenario, status {result.status}"
     if not result.ok:
         how += f"; the run did not finish: {result.message}"
     return out, how
@@ -247,7 +247,10 @@ def check(
     if u_max is None and box is not None and all(f"u{i}" in box for i in range(1, N + 1)):
         u_max = [max(abs(box[f"u{i}"][0]), abs(box[f"u{i}"][1])) for i in range(1, N + 1)]
     if u_max is None:
-        say("simulating the scenario once for the input range of the A2 box ...")
+        say(
+            "simulating the scenario once (reference path) for the |u_i| range of the A2 box "
+            "(example1 takes ~20 s; --u-max skips this) ..."
+        )
         umax, how = simulated_u_max(scenario)
     else:
         umax = [float(u_max)] * N if np.isscalar(u_max) else [float(v) for v in u_max]
