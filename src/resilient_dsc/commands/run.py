@@ -40,6 +40,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rtol", type=positive, help="relative tolerance (default 1e-10)")
     p.add_argument("--atol", type=positive, help="absolute tolerance (default 1e-12)")
     p.add_argument("--max-step", type=positive, help="largest integrator step (s)")
+    g = p.add_argument_group("real loop (issue 6; docs/realloop.md)")
+    g.add_argument("--sample-period", type=positive,
+                   help="run every controller sampled at this period (s) with ZOH on u")
+    g.add_argument("--u-max", type=positive, help="actuator saturation |u_i| <= U_MAX")
+    g.add_argument("--quantum", type=positive, help="quantise y_i to multiples of this step")
+    g.add_argument("--noise-std", type=float, help="measurement noise std (needs --sample-period)")
+    g.add_argument("--noise-seed", type=int, default=0, help="noise seed (subsystem i: seed+i-1)")
+    g.add_argument("--noise-kind", choices=("white", "colored"), default="white",
+                   help="white, or first-order colored with --noise-tau")
+    g.add_argument("--noise-tau", type=positive, help="time constant of colored noise (s)")
+
+
+def _noise(args: argparse.Namespace) -> dict | None:
+    """The ``noise`` table of the --noise-* flags (None without --noise-std)."""
+    if args.noise_std is None:
+        if args.noise_tau is not None:
+            raise InputError("--noise-tau: give --noise-std too")
+        return None
+    table = {"std": args.noise_std, "seed": args.noise_seed, "kind": args.noise_kind}
+    if args.noise_tau is not None:
+        table["tau"] = args.noise_tau
+    return table
 
 
 def main(args: argparse.Namespace) -> int:
@@ -56,7 +78,13 @@ def main(args: argparse.Namespace) -> int:
             rtol=args.rtol,
             atol=args.atol,
             max_step=args.max_step,
+            sample_period=args.sample_period,
+            u_max=args.u_max,
+            quantum=args.quantum,
+            noise=_noise(args),
         )
+    except InputError:
+        raise  # already names the file
     except ValueError as exc:
         raise InputError(f"{scenario.source}: {exc}") from None
     out.mkdir(parents=True, exist_ok=True)
@@ -70,5 +98,7 @@ def main(args: argparse.Namespace) -> int:
     s = result.stats
     print(f"{s['method']} rtol={s['rtol']:g} atol={s['atol']:g}: {s['steps']} steps, "
           f"{s['nfev']} RHS calls, {s['wall_s']:.2f} s; wrote {out}/")
+    if "realloop" in result.info:
+        print(f"real loop: {result.info['realloop']}")
     result.raise_for_status()
     return 0

@@ -24,11 +24,12 @@ from .expr import FUNCTIONS, ExpressionError, Expr, Num, parse
 CONTROLLER_TYPES = ("proposed", "nonadaptive", "domination")
 
 _TOP_KEYS = {
-    "name", "description", "horizon", "output_step", "constants", "subsystems", "solver"
+    "name", "description", "horizon", "output_step", "constants", "subsystems", "solver",
+    "sample_period", "sensor", "actuator",  # real loop (issue 6, resilient_dsc.realloop)
 }
 _SOLVER_KEYS = {"method", "rtol", "atol", "max_step", "divergence_bound"}
 _METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
-_SUB_KEYS = {"x0", "sensitivity", "psi", "controller", "name"}
+_SUB_KEYS = {"x0", "sensitivity", "psi", "controller", "name", "sensor", "actuator", "fault"}
 _PROPOSED_KEYS = {"type", "D", "b", "alpha", "kappa", "delta", "rho", "sigma", "k", "xhat0"}
 _CONTROLLER_KEYS = {
     "proposed": _PROPOSED_KEYS | {"Pihat0"},
@@ -175,7 +176,11 @@ def scenario_from_dict(
         _subsystem(i, s, orders_t, constants, fail) for i, s in enumerate(subs, 1)
     )
     solver = _solver(data.get("solver", {}), constants, fail)
+    from ..realloop.options import parse_realloop  # issue 6: sample period, devices, faults
+
+    realloop = parse_realloop(data, subs, fail)
     return Scenario(
+        options=(("realloop", realloop),) if realloop.active else (),
         name=name.strip(),
         solver=solver,
         subsystems=specs,

@@ -64,6 +64,10 @@ def simulate(
     max_step: float | None = None,
     divergence_bound: float | None = None,
     max_nfev: int | None = None,
+    sample_period: float | None = None,
+    u_max: float | None = None,
+    quantum: float | None = None,
+    noise: dict | None = None,
 ) -> SimulationResult:
     """Run the closed loop of ``scenario`` and return its result (never raises on divergence).
 
@@ -84,6 +88,11 @@ def simulate(
         A state beyond this magnitude ends the run with status ``"diverged"`` (default 1e6).
     max_nfev : int, optional
         Budget of right-hand-side calls; beyond it the run ends as ``"failed"``.
+    sample_period, u_max, quantum, noise : optional
+        Real-loop overrides for every subsystem (sampled-data controllers with ZOH, actuator
+        saturation, quantisation and noise of y); with these or the scenario's
+        ``sample_period``/``sensor``/``actuator``/``fault`` tables the run goes to
+        :func:`resilient_dsc.realloop.simulate_realloop`.
 
     Returns
     -------
@@ -94,6 +103,22 @@ def simulate(
         scenario = load_scenario(scenario)
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    devices = dict(sample_period=sample_period, u_max=u_max, quantum=quantum, noise=noise)
+    if dict(scenario.options).get("realloop") is not None or any(
+        v is not None for v in devices.values()
+    ):
+        from ..realloop import simulate_realloop  # issue 6
+
+        if backend != "reference":
+            raise InputError(
+                f"{scenario.source}: backend: sample period, sensor, actuator and fault "
+                "options run on the reference backend only; use backend='reference'"
+            )
+        return simulate_realloop(
+            scenario, controller=controller, horizon=horizon, output_step=output_step,
+            method=method, rtol=rtol, atol=atol, max_step=max_step,
+            divergence_bound=divergence_bound, max_nfev=max_nfev, **devices,
+        )
     T = scenario.horizon if horizon is None else float(horizon)
     h = scenario.output_step if output_step is None else float(output_step)
     if not T > 0:
