@@ -103,8 +103,18 @@ def example2_closed_loop_rhs(t, X):
         Pihat = X[base + 3]
         y = phi[i] * th[i]
         u, dxh, dnubar, dPi = proposed(
-            2.0, {1: 2.0, 2: 1.0}, {1: 4.0, 2: 1.5}, {2: 0.01}, 1.0, 50.0, 1e-5,
-            {1: 0.0, 2: k2[i]}, y, xh, nubar, Pihat,
+            2.0,
+            {1: 2.0, 2: 1.0},
+            {1: 4.0, 2: 1.5},
+            {2: 0.01},
+            1.0,
+            50.0,
+            1e-5,
+            {1: 0.0, 2: k2[i]},
+            y,
+            xh,
+            nubar,
+            Pihat,
         )
         dX[2 * (i - 1)] = om[i]
         dX[2 * (i - 1) + 1] = u + psi2[i]

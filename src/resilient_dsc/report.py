@@ -35,8 +35,14 @@ def summary_rows(results: Iterable[SimulationResult]) -> list[dict]:
         Ls = r.info.get("domination_L")
         for row in r.summary():
             L = Ls[row["subsystem"] - 1] if Ls else None
-            rows.append({"scenario": r.scenario, "status": r.status, **row,
-                         "L": "-" if L is None else f"{L:g}"})
+            rows.append(
+                {
+                    "scenario": r.scenario,
+                    "status": r.status,
+                    **row,
+                    "L": "-" if L is None else f"{L:g}",
+                }
+            )
     return rows
 
 
@@ -50,8 +56,9 @@ def summary_table(results: Iterable[SimulationResult], *, markdown: bool = False
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         lines += ["| " + " | ".join(r) + " |" for r in body]
         return "\n".join(lines)
-    widths = [max(len(h), *(len(r[c]) for r in body)) if body else len(h)
-              for c, h in enumerate(head)]
+    widths = [
+        max(len(h), *(len(r[c]) for r in body)) if body else len(h) for c, h in enumerate(head)
+    ]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
     lines = [fmt.format(*head), fmt.format(*("-" * w for w in widths))]
     lines += [fmt.format(*r) for r in body]

@@ -41,8 +41,18 @@ def plain_eval(g: ProposedGains, y: float, state: np.ndarray):
     nubar = {j: float(state[n + j - 2]) for j in range(2, n + 1)}
     kappa = {j: g.kappa[j - 2] for j in range(2, n + 1)}
     return proposed(
-        g.D, one_based(g.b), one_based(g.alpha), kappa, g.delta, g.rho, g.sigma,
-        one_based(g.k), y, xh, nubar, float(state[2 * n - 1]),
+        g.D,
+        one_based(g.b),
+        one_based(g.alpha),
+        kappa,
+        g.delta,
+        g.rho,
+        g.sigma,
+        one_based(g.k),
+        y,
+        xh,
+        nubar,
+        float(state[2 * n - 1]),
     )
 
 
@@ -84,8 +94,18 @@ def test_initialisation_zeroes_filter_terms(n):
 
 
 def test_nonadaptive_freezes_pihat():
-    g = ProposedGains(D=2, b=(2, 1), alpha=(4, 1.5), kappa=0.01, delta=1, rho=50, sigma=1e-5,
-                      k=(0, 1), Pihat0=3.0, adaptive=False)
+    g = ProposedGains(
+        D=2,
+        b=(2, 1),
+        alpha=(4, 1.5),
+        kappa=0.01,
+        delta=1,
+        rho=50,
+        sigma=1e-5,
+        k=(0, 1),
+        Pihat0=3.0,
+        adaptive=False,
+    )
     ctrl = ProposedController(g)
     state = ctrl.init(0.5)
     assert state[-1] == 0.0
@@ -162,8 +182,16 @@ def test_tanh2_over_z_series_accuracy(z, delta):
 
 def test_law_at_exactly_zero_surface_uses_the_z0_branch():
     """z_n = 0 exactly: u equals the z_{i,n} == 0 branch of (35)."""
-    g = ProposedGains(D=3, b=(3, 3, 1), alpha=(5, 4.5, 7.5), kappa=0.01, delta=1, rho=50,
-                      sigma=1e-5, k=(0.7, 1.3, 5))
+    g = ProposedGains(
+        D=3,
+        b=(3, 3, 1),
+        alpha=(5, 4.5, 7.5),
+        kappa=0.01,
+        delta=1,
+        rho=50,
+        sigma=1e-5,
+        k=(0.7, 1.3, 5),
+    )
     state = np.array([0.1, -0.2, 0.3, 0.05, 0.3, 0.4])  # xh_3 = nubar_3 -> z_3 = 0
     ds = np.empty(6)
     u = ProposedController(g).rhs(0.0, 0.2, state, ds)
@@ -197,5 +225,6 @@ def test_gains_validated_with_field_named(changes, field):
 
 def test_non_hurwitz_message_names_the_root():
     with pytest.raises(GainError, match=r"not Hurwitz.*root"):
-        ProposedGains(D=2, b=(1, 1, 5), alpha=(1, 1, 1), kappa=0.01, delta=1, rho=1,
-                      sigma=1e-5, k=(0, 0, 0))
+        ProposedGains(
+            D=2, b=(1, 1, 5), alpha=(1, 1, 1), kappa=0.01, delta=1, rho=1, sigma=1e-5, k=(0, 0, 0)
+        )

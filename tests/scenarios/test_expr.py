@@ -125,9 +125,7 @@ def test_symbolic_derivative_matches_central_differences(text):
 
 
 @settings(max_examples=60, deadline=None)
-@given(
-    a=st.floats(-3, 3), w=st.floats(0.1, 20), p=st.floats(0, 6.3), t=st.floats(0, 20)
-)
+@given(a=st.floats(-3, 3), w=st.floats(0.1, 20), p=st.floats(0, 6.3), t=st.floats(0, 20))
 def test_derivative_of_sinusoidal_sensitivity(a, w, p, t):
     e = parse(f"1 + {a!r}*sin({w!r}*t + {p!r})", frozenset({"t"}))
     assert evaluate(diff(e, "t"), {"t": t}) == pytest.approx(

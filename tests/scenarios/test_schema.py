@@ -55,8 +55,10 @@ MALFORMED = {
     "negative_rho": (variant("rho = 50.0", "rho = -1.0"), "rho"),
     "order_one": (variant("x0 = [0.2, 0.0]", "x0 = [0.2]"), "x0"),
     "unknown_name": (variant('"0.5*sin(x2_1)"', '"0.5*sin(q)"'), "psi[1]"),
-    "import": (variant('"0.5*sin(x2_1)"', f"\"__import__('os').system('touch {SENTINEL}')\""),
-               "psi[1]"),
+    "import": (
+        variant('"0.5*sin(x2_1)"', f"\"__import__('os').system('touch {SENTINEL}')\""),
+        "psi[1]",
+    ),
     "attribute": (variant('"0.5*sin(x2_1)"', '"x2_1.__class__"'), "psi[1]"),
     "lambda": (variant('"0.5*sin(x2_1)"', '"(lambda: 0)()"'), "psi[1]"),
     "subscript": (variant('"0.5*sin(x2_1)"', '"[1][0]"'), "psi[1]"),
@@ -119,7 +121,14 @@ def test_shipped_examples_are_exactly_spec_section_5():
     assert e1.orders == (3, 3) and e2.orders == (2, 2, 2)
     g = e1.subsystems[1].controller
     assert (g.D, g.b, g.alpha, g.kappa, g.delta, g.rho, g.sigma, g.k) == (
-        3.0, (3.0, 3.0, 1.0), (5.0, 6.5, 7.5), (0.01, 0.01), 1.0, 50.0, 1e-5, (1.0, 2.0, 3.0)
+        3.0,
+        (3.0, 3.0, 1.0),
+        (5.0, 6.5, 7.5),
+        (0.01, 0.01),
+        1.0,
+        50.0,
+        1e-5,
+        (1.0, 2.0, 3.0),
     )
     assert e1.subsystems[0].model.x0 == (0.4, 0.4, 0.0)
     c1, c2 = 9 / 81, 1.2 * 9 / 81

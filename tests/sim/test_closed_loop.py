@@ -113,8 +113,15 @@ def test_example2_against_independent_closed_loop():
     loop = loop_for("example2", "proposed")
     np.testing.assert_allclose(loop.initial_state(), X0, rtol=1e-15, atol=1e-15)
     t_eval = np.linspace(0, 10, 101)
-    ref = solve_ivp(example2_closed_loop_rhs, (0, 10), X0, method="DOP853", rtol=1e-12,
-                    atol=1e-13, t_eval=t_eval)
+    ref = solve_ivp(
+        example2_closed_loop_rhs,
+        (0, 10),
+        X0,
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-13,
+        t_eval=t_eval,
+    )
     res = simulate("example2", horizon=10.0, output_step=0.1)
     names = loop.state_names()
     for k, name in enumerate(names):

@@ -16,10 +16,10 @@ DATA = __import__("pathlib").Path(__file__).parents[1] / "data"
 
 
 def test_tolerance_halving_moves_example2_by_less_than_1e_7():
-    """Defaults (DOP853, rtol 1e-10, atol 1e-12) are converged: halving both moves < 1e-7."""
+    """Defaults (DOP853, rtol 1e-11, atol 1e-13) are converged: halving both moves < 1e-7."""
     a = simulate("example2")
-    b = simulate("example2", rtol=0.5e-10, atol=0.5e-12)
-    assert a.stats["rtol"] == 1e-10 and a.stats["method"] == "DOP853"
+    b = simulate("example2", rtol=0.5e-11, atol=0.5e-13)
+    assert a.stats["rtol"] == 1e-11 and a.stats["method"] == "DOP853"
     worst = max(np.abs(a[n] - b[n]).max() for n in a.names)
     assert worst < 1e-7
 
@@ -78,14 +78,16 @@ def test_max_nfev_budget_ends_the_run_as_failed():
 
 
 def test_csv_column_order(tmp_path):
-    r = simulate("example1", horizon=0.05, output_step=0.01)
+    r = simulate(DATA / "smooth_n45.toml", horizon=0.2, output_step=0.01)
     path = r.to_csv(tmp_path / "t.csv")
     header = next(csv.reader(path.open()))
+    orders = (4, 5, 2)
     expected = ["t"]
-    expected += [f"x{i}_{j}" for i in (1, 2) for j in (1, 2, 3)]
-    expected += [f"xhat{i}_{j}" for i in (1, 2) for j in (1, 2, 3)]
-    expected += [f"nubar{i}_{j}" for i in (1, 2) for j in (2, 3)]
-    expected += ["Pihat1", "Pihat2", "u1", "u2", "y1", "y2", "phi1", "phi2"]
+    expected += [f"x{i}_{j}" for i, n in enumerate(orders, 1) for j in range(1, n + 1)]
+    expected += [f"xhat{i}_{j}" for i, n in enumerate(orders, 1) for j in range(1, n + 1)]
+    expected += [f"nubar{i}_{j}" for i, n in enumerate(orders, 1) for j in range(2, n + 1)]
+    expected += ["Pihat1", "Pihat2", "Pihat3", "u1", "u2", "u3", "y1", "y2", "y3"]
+    expected += ["phi1", "phi2", "phi3"]
     assert header == expected
     data = np.loadtxt(path, delimiter=",", skiprows=1)
     np.testing.assert_array_equal(data[:, 0], r.t)
@@ -125,7 +127,8 @@ def test_bad_run_settings_are_refused():
 def test_scenario_solver_table_sets_defaults():
     s = load_scenario("example1")
     assert dict(s.solver) == {"method": "DOP853", "rtol": 1e-8, "atol": 1e-10}
-    r = simulate(s, horizon=0.01)
-    assert r.stats["rtol"] == 1e-8
-    r = simulate(s, horizon=0.01, rtol=1e-9)
-    assert r.stats["rtol"] == 1e-9
+    # (Example 1's first 10 ms alone cost ~3e5 RHS calls: |u_1| ~ 500 inside sin(t + u_1^2))
+    r = simulate(s, horizon=1e-4, output_step=1e-4)
+    assert r.stats["rtol"] == 1e-8 and r.stats["atol"] == 1e-10
+    r = simulate(s, horizon=1e-4, output_step=1e-4, rtol=1e-9)
+    assert r.stats["rtol"] == 1e-9 and r.stats["atol"] == 1e-10

@@ -41,8 +41,10 @@ def reproduce(
             if progress:
                 L = r.info.get("domination_L")
                 extra = f", L = {L[0]:g}" if L else ""
-                progress(f"      {r.status} in {time.perf_counter() - start:.1f} s "
-                         f"({r.stats['nfev']} RHS calls{extra})")
+                progress(
+                    f"      {r.status} in {time.perf_counter() - start:.1f} s "
+                    f"({r.stats['nfev']} RHS calls{extra})"
+                )
     results = [r for e in EXAMPLES for r in runs[e].values()]
     table = summary_table(results)
     (out / "comparison.txt").write_text(table + "\n")

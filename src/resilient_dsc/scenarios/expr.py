@@ -397,7 +397,9 @@ def _diff(e: Expr, v: str) -> Expr:
         if e.op == "*":
             return Binary("+", Binary("*", da, b), Binary("*", a, db))
         if e.op == "/":
-            return Binary("/", Binary("-", Binary("*", da, b), Binary("*", a, db)), Binary("**", b, Num(2.0)))
+            return Binary(
+                "/", Binary("-", Binary("*", da, b), Binary("*", a, db)), Binary("**", b, Num(2.0))
+            )
         # power
         if v not in variables_of(b):  # a**c: c a**(c-1) a'
             return Binary("*", Binary("*", b, Binary("**", a, Binary("-", b, one))), da)

@@ -47,7 +47,9 @@ def _ring(key: str) -> Scenario:
     try:
         N = int(text)
     except ValueError:
-        raise ScenarioError(key, "scenario", f"ring:N needs an integer N >= 2, got {text!r}") from None
+        raise ScenarioError(
+            key, "scenario", f"ring:N needs an integer N >= 2, got {text!r}"
+        ) from None
     if N < 2:
         raise ScenarioError(key, "scenario", f"ring:N needs N >= 2, got {N}")
     from .ring import pendulum_ring

@@ -16,16 +16,24 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
-from ..errors import InputError
 from ..control.gains import DominationGains, GainError, Gains, ProposedGains
+from ..errors import InputError
 from ..model.plant import Plant, SubsystemModel, psi_hint, psi_variables
-from .expr import FUNCTIONS, ExpressionError, Expr, Num, parse
+from .expr import FUNCTIONS, Expr, ExpressionError, Num, parse
 
 CONTROLLER_TYPES = ("proposed", "nonadaptive", "domination")
 
 _TOP_KEYS = {
-    "name", "description", "horizon", "output_step", "constants", "subsystems", "solver",
-    "sample_period", "sensor", "actuator",  # real loop (issue 6, resilient_dsc.realloop)
+    "name",
+    "description",
+    "horizon",
+    "output_step",
+    "constants",
+    "subsystems",
+    "solver",
+    "sample_period",
+    "sensor",
+    "actuator",  # real loop (issue 6, resilient_dsc.realloop)
 }
 _SOLVER_KEYS = {"method", "rtol", "atol", "max_step", "divergence_bound"}
 _METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
@@ -172,9 +180,7 @@ def scenario_from_dict(
             )
         orders.append(len(x0))
     orders_t = tuple(orders)
-    specs = tuple(
-        _subsystem(i, s, orders_t, constants, fail) for i, s in enumerate(subs, 1)
-    )
+    specs = tuple(_subsystem(i, s, orders_t, constants, fail) for i, s in enumerate(subs, 1))
     solver = _solver(data.get("solver", {}), constants, fail)
     from ..realloop.options import parse_realloop  # issue 6: sample period, devices, faults
 
@@ -316,7 +322,9 @@ def _controller(table, pre: str, n: int, constants, fail) -> Gains:
     _unknown(table, _CONTROLLER_KEYS[kind], pre + ".", fail)
     for key in _REQUIRED[kind]:
         if key not in table:
-            fail(f"{pre}.{key}", f"missing (a {kind} controller needs {', '.join(_REQUIRED[kind])})")
+            fail(
+                f"{pre}.{key}", f"missing (a {kind} controller needs {', '.join(_REQUIRED[kind])})"
+            )
 
     def num(key):
         return _number(table[key], f"{pre}.{key}", constants, fail)
@@ -326,8 +334,10 @@ def _controller(table, pre: str, n: int, constants, fail) -> Gains:
     def nums(key):
         values = _numbers(table[key], f"{pre}.{key}", constants, fail)
         if len(values) != lengths[key]:
-            fail(f"{pre}.{key}", f"expected {lengths[key]} values for n = {n} (len(x0)), "
-                 f"got {len(values)}")
+            fail(
+                f"{pre}.{key}",
+                f"expected {lengths[key]} values for n = {n} (len(x0)), got {len(values)}",
+            )
         return values
 
     try:

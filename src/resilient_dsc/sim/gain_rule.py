@@ -18,7 +18,23 @@ from .result import SETTLING_THRESHOLD
 
 #: candidate values of L, in increasing order
 L_GRID: tuple[float, ...] = (
-    1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0,
+    1.0,
+    1.5,
+    2.0,
+    2.5,
+    3.0,
+    3.5,
+    4.0,
+    5.0,
+    6.0,
+    7.0,
+    8.0,
+    10.0,
+    12.0,
+    15.0,
+    20.0,
+    25.0,
+    30.0,
 )
 RULE_RTOL = 1e-7  #: tolerances of the rule's nominal runs (looser than the default)
 RULE_ATOL = 1e-9

@@ -35,8 +35,8 @@ class ReferenceOptions:
     """
 
     method: str = "DOP853"
-    rtol: float = 1e-10
-    atol: float = 1e-12
+    rtol: float = 1e-11
+    atol: float = 1e-13
     max_step: float = np.inf
     divergence_bound: float = 1e6  #: |state| beyond this ends the run as "diverged"
     max_nfev: int | None = None  #: budget of right-hand-side calls (None: unlimited)
@@ -104,20 +104,32 @@ def integrate_reference(rhs, X0: np.ndarray, t_grid: np.ndarray, opts: Reference
                 message = solver.step()
             except _NonFinite as exc:
                 status = "nonfinite"
-                failure = {"index": exc.index, "time": exc.t, "value": exc.value,
-                           "cause": "the derivative became NaN or infinite"}
+                failure = {
+                    "index": exc.index,
+                    "time": exc.t,
+                    "value": exc.value,
+                    "cause": "the derivative became NaN or infinite",
+                }
                 break
             if solver.status == "failed":
                 status = "failed"
-                failure = {"index": None, "time": float(solver.t), "value": None,
-                           "cause": str(message)}
+                failure = {
+                    "index": None,
+                    "time": float(solver.t),
+                    "value": None,
+                    "cause": str(message),
+                }
                 break
             steps += 1
             t_new = solver.t
             if opts.max_nfev is not None and nfev > opts.max_nfev:
                 status = "failed"
-                failure = {"index": None, "time": float(t_new), "value": None,
-                           "cause": f"more than max_nfev = {opts.max_nfev} right-hand-side calls"}
+                failure = {
+                    "index": None,
+                    "time": float(t_new),
+                    "value": None,
+                    "cause": f"more than max_nfev = {opts.max_nfev} right-hand-side calls",
+                }
                 break
             hi = np.searchsorted(t_grid, t_new, side="right")
             if hi > filled:
@@ -128,8 +140,12 @@ def integrate_reference(rhs, X0: np.ndarray, t_grid: np.ndarray, opts: Reference
             k = int(np.argmax(big))
             if not big[k] <= opts.divergence_bound:
                 status = "diverged" if np.isfinite(big[k]) else "nonfinite"
-                failure = {"index": k, "time": float(t_new), "value": float(solver.y[k]),
-                           "cause": f"|value| exceeded the divergence bound {opts.divergence_bound:g}"}
+                failure = {
+                    "index": k,
+                    "time": float(t_new),
+                    "value": float(solver.y[k]),
+                    "cause": f"|value| exceeded the divergence bound {opts.divergence_bound:g}",
+                }
                 break
             if solver.status == "finished":
                 break
@@ -141,7 +157,15 @@ def integrate_reference(rhs, X0: np.ndarray, t_grid: np.ndarray, opts: Reference
         if last_t > t_out[-1]:
             t_out = np.append(t_out, last_t)
             X_out = np.vstack([X_out, solver.y])
-    stats = {"backend": "reference", "method": opts.method, "rtol": opts.rtol,
-             "atol": opts.atol, "max_step": opts.max_step, "nfev": nfev, "steps": steps,
-             "status": status, "wall_s": wall}
+    stats = {
+        "backend": "reference",
+        "method": opts.method,
+        "rtol": opts.rtol,
+        "atol": opts.atol,
+        "max_step": opts.max_step,
+        "nfev": nfev,
+        "steps": steps,
+        "status": status,
+        "wall_s": wall,
+    }
     return RawTrajectory(t_out, X_out, status, failure, stats)

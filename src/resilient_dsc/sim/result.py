@@ -180,7 +180,9 @@ class SimulationResult:
         try:
             import pandas as pd
         except ImportError as exc:  # pragma: no cover - optional dependency
-            raise ImportError("to_dataframe needs pandas: pip install 'resilient-dsc[pandas]'") from exc
+            raise ImportError(
+                "to_dataframe needs pandas: pip install 'resilient-dsc[pandas]'"
+            ) from exc
         return pd.DataFrame({"t": self.t, **{n: self.signals[n] for n in self.names}})
 
     def summary_dict(self) -> dict[str, Any]:

@@ -11,7 +11,7 @@ from ..control import DominationGains, Gains, ProposedGains, make_controller
 from ..errors import InputError
 from ..scenarios import Scenario, load_scenario
 from .closed_loop import ClosedLoop
-from .reference import ReferenceOptions, RawTrajectory, integrate_reference
+from .reference import RawTrajectory, ReferenceOptions, integrate_reference
 from .result import STATUS_MESSAGES, SimulationResult
 
 BACKENDS = ("reference", "compiled")
@@ -46,8 +46,9 @@ def resolve_gains(scenario: Scenario, controller: str | None) -> list[Gains]:
             )
     if any(isinstance(g, DominationGains) and g.L is None for g in out):
         L = choose_domination_L(scenario.with_gains(out))
-        out = [replace(g, L=L) if isinstance(g, DominationGains) and g.L is None else g
-               for g in out]
+        out = [
+            replace(g, L=L) if isinstance(g, DominationGains) and g.L is None else g for g in out
+        ]
     return out
 
 
@@ -83,7 +84,7 @@ def simulate(
         ``"reference"``: SciPy method classes (see :mod:`resilient_dsc.sim.reference`).
     method, rtol, atol, max_step : integrator settings (SciPy semantics). Unset values come
         from the scenario's ``[solver]`` table, then from :class:`ReferenceOptions`
-        (DOP853, rtol 1e-10, atol 1e-12).
+        (DOP853, rtol 1e-11, atol 1e-13).
     divergence_bound : float
         A state beyond this magnitude ends the run with status ``"diverged"`` (default 1e6).
     max_nfev : int, optional
@@ -115,9 +116,17 @@ def simulate(
                 "options run on the reference backend only; use backend='reference'"
             )
         return simulate_realloop(
-            scenario, controller=controller, horizon=horizon, output_step=output_step,
-            method=method, rtol=rtol, atol=atol, max_step=max_step,
-            divergence_bound=divergence_bound, max_nfev=max_nfev, **devices,
+            scenario,
+            controller=controller,
+            horizon=horizon,
+            output_step=output_step,
+            method=method,
+            rtol=rtol,
+            atol=atol,
+            max_step=max_step,
+            divergence_bound=divergence_bound,
+            max_nfev=max_nfev,
+            **devices,
         )
     T = scenario.horizon if horizon is None else float(horizon)
     h = scenario.output_step if output_step is None else float(output_step)
