@@ -1,0 +1,469 @@
+# ruff: noqa: F821
+"""Closed-loop right-hand side and embedded Runge-Kutta driver (source text, not a module).
+
+This file is *never imported*: :mod:`.modules` appends its text to each generated plant
+module, after ``psi_all``/``phi_all`` (see :mod:`.codegen`) and the imports of the law
+functions ``dsc_rhs``, ``dsc_init``, ``domination_rhs``, ``domination_init`` of
+:mod:`resilient_dsc.control.laws` (the single source of the control law, compiled here by
+Numba) and of ``_jit``/``_jit_parallel``/``np``/``math``/``prange``.
+
+System tuple ``S`` (all NumPy arrays, see :mod:`.system`)::
+
+    S[0:3]  psi tables (it, ft, meta)        S[3:6]  phi tables (it, ft, meta)
+    S[6]    sysint (N, 6): n_i, plant offset, controller start, controller end, kind, CP offset
+    S[7]    CP: controller parameters        S[8]    phi amplitude factors (N,)
+
+Integrator: SciPy's explicit Runge-Kutta pairs (RK23, RK45, DOP853) with SciPy's semantics
+(``select_initial_step``, RMS error norm with ``scale = atol + max(|y|, |y_new|) rtol``,
+DOP853's combined 5th/3rd-order estimate, SAFETY 0.9, factors 0.2..10, the same dense output
+to sample the grid), plus the checks of the reference path: non-finite derivatives, divergence
+``|X| > bound`` after every accepted step, the RHS budget, and too-small steps.
+"""
+
+SAFETY = 0.9
+MIN_FACTOR = 0.2
+MAX_FACTOR = 10.0
+ST_OK, ST_DIVERGED, ST_NONFINITE, ST_SMALL_STEP, ST_NFEV, ST_NONFINITE_STATE = 0, 1, 2, 3, 4, 5
+
+
+@_inline
+def _phi(t, S, phi):
+    """phi_i(t), each scaled about 1 by its amplitude factor (batch variations)."""
+    phi_all(t, phi, S[3], S[4], S[5])
+    amp = S[8]
+    for i in range(phi.size):
+        if amp[i] != 1.0:
+            phi[i] = 1.0 + amp[i] * (phi[i] - 1.0)
+
+
+@_inline
+def _controllers(X, dX, S, u, phi):
+    """u_i and d(controller state)/dt for every subsystem, from y_i = phi_i x_{i,1} only."""
+    si = S[6]
+    CP = S[7]
+    for i in range(si.shape[0]):
+        n = si[i, 0]
+        a = si[i, 2]
+        e = si[i, 3]
+        o = si[i, 5]
+        y = phi[i] * X[si[i, 1]]
+        if si[i, 4] == 0:
+            u[i] = dsc_rhs(
+                n,
+                CP[o],
+                CP[o + 5 : o + 5 + n],
+                CP[o + 5 + n : o + 5 + 2 * n],
+                CP[o + 5 + 2 * n : o + 4 + 3 * n],
+                CP[o + 1],
+                CP[o + 2],
+                CP[o + 3],
+                CP[o + 4 + 3 * n : o + 4 + 4 * n],
+                y,
+                X[a:e],
+                dX[a:e],
+            )
+        else:
+            u[i] = domination_rhs(
+                n,
+                CP[o],
+                CP[o + 1 : o + 1 + n],
+                CP[o + 1 + n : o + 1 + 2 * n],
+                y,
+                X[a:e],
+                dX[a:e],
+            )
+
+
+@_inline
+def _rhs(t, X, dX, S, u, phi):
+    """dX/dt of the closed loop (same layout and order of operations as ClosedLoop.rhs)."""
+    _phi(t, S, phi)
+    _controllers(X, dX, S, u, phi)
+    psi_all(t, X, u, dX, S[0], S[1], S[2])
+    si = S[6]
+    for i in range(si.shape[0]):
+        n = si[i, 0]
+        b = si[i, 1]
+        for j in range(n - 1):
+            dX[b + j] += X[b + j + 1]
+        dX[b + n - 1] += u[i]
+
+
+@_jit
+def _rhs_call(t, X, dX, S, u, phi):
+    """:func:`_rhs` behind a real call (cold call sites; the stage loop inlines ``_rhs``)."""
+    _rhs(t, X, dX, S, u, phi)
+
+
+@_jit
+def _initial_state(t0, x0, S, X):
+    """X(0): plant x0, controllers initialised from their own y_i(0) (SPEC §3)."""
+    si = S[6]
+    CP = S[7]
+    N = si.shape[0]
+    phi = np.empty(N)
+    _phi(t0, S, phi)
+    for k in range(x0.size):
+        X[k] = x0[k]
+    for i in range(N):
+        n = si[i, 0]
+        a = si[i, 2]
+        e = si[i, 3]
+        o = si[i, 5]
+        if si[i, 4] == 0:
+            dsc_init(
+                n,
+                CP[o],
+                CP[o + 5 : o + 5 + n],
+                CP[o + 5 + n : o + 5 + 2 * n],
+                phi[i] * x0[si[i, 1]],
+                CP[o + 4 + 4 * n : o + 4 + 5 * n],
+                CP[o + 4],
+                X[a:e],
+            )
+        else:
+            domination_init(n, CP[o + 1 + 2 * n : o + 1 + 3 * n], X[a:e])
+
+
+@_inline
+def _first_bad(v):
+    for k in range(v.size):
+        if not math.isfinite(v[k]):
+            return k
+    return -1
+
+
+@_jit
+def _sample(t, y, S, row, T, Xs, U, store_idx, u, phi, scratch):
+    """Record one output row: time, the stored states and u_i (as ClosedLoop.outputs)."""
+    _phi(t, S, phi)
+    _controllers(y, scratch, S, u, phi)
+    T[row] = t
+    for m in range(store_idx.size):
+        Xs[row, m] = y[store_idx[m]]
+    for i in range(u.size):
+        U[row, i] = u[i]
+
+
+@_jit
+def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab):
+    """Integrate the closed loop from ``X0`` over ``t_grid``; see the module docstring.
+
+    ``tab = (dop, A, B, C, E, E3, E5, P, D, AX, CX, n_stages, error_order)``.
+    Returns ``(T, Xs, U, rows, status, fail_index, fail_time, fail_value, nfev, steps,
+    rejected, y_last)``; rows past ``rows`` are unused.
+    """
+    dop, A, B, C, E, E3, E5, P, DD, AX, CX, n_stages, err_order = tab
+    n = X0.size
+    N = S[6].shape[0]
+    u = np.zeros(N)
+    phi = np.zeros(N)
+    scratch = np.empty(n)
+    n_extra = AX.shape[0] if dop else 0
+    K = np.empty((n_stages + 1 + n_extra, n))
+    Q = np.empty((max(P.shape[1], DD.shape[0] + 3), n))
+    G = t_grid.size
+    T = np.empty(G + 1)
+    Xs = np.empty((G + 1, store_idx.size))
+    U = np.empty((G + 1, N))
+    y = X0.copy()
+    ynew = np.empty(n)
+    ytmp = np.empty(n)
+    f = np.empty(n)
+    t = t_grid[0]
+    t_end = t_grid[G - 1]
+    nfev = 0
+    steps = 0
+    rejected_steps = 0
+    status = ST_OK
+    fidx = -1
+    ftime = math.nan
+    fval = math.nan
+    exponent = -1.0 / (err_order + 1.0)
+    _sample(t, y, S, 0, T, Xs, U, store_idx, u, phi, scratch)
+    filled = 1
+    if t_end > t:
+        _rhs_call(t, y, f, S, u, phi)
+        nfev += 1
+        bad = _first_bad(f)
+        if bad >= 0:
+            status, fidx, ftime, fval = ST_NONFINITE, bad, t, f[bad]
+    h_abs = 0.0
+    if t_end > t and status == ST_OK:  # select_initial_step (SciPy, Hairer II.4)
+        interval = t_end - t
+        d0 = 0.0
+        d1 = 0.0
+        for q in range(n):
+            sc = atol + abs(y[q]) * rtol
+            d0 += (y[q] / sc) ** 2
+            d1 += (f[q] / sc) ** 2
+        d0 = math.sqrt(d0 / n)
+        d1 = math.sqrt(d1 / n)
+        h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+        h0 = min(h0, interval)
+        for q in range(n):
+            ytmp[q] = y[q] + h0 * f[q]
+        _rhs_call(t + h0, ytmp, K[1], S, u, phi)
+        nfev += 1
+        bad = _first_bad(K[1])
+        if bad >= 0:
+            status, fidx, ftime, fval = ST_NONFINITE, bad, t + h0, K[1, bad]
+        d2 = 0.0
+        for q in range(n):
+            sc = atol + abs(y[q]) * rtol
+            d2 += ((K[1, q] - f[q]) / sc) ** 2
+        d2 = math.sqrt(d2 / n) / h0
+        if d1 <= 1e-15 and d2 <= 1e-15:
+            h1 = max(1e-6, h0 * 1e-3)
+        else:
+            h1 = (0.01 / max(d1, d2)) ** (1.0 / (err_order + 1.0))
+        h_abs = min(100.0 * h0, h1, interval, max_step)
+    while t_end > t and status == ST_OK:
+        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+        if h_abs > max_step:
+            h_abs = max_step
+        elif h_abs < min_step:
+            h_abs = min_step
+        accepted = False
+        rejected = False
+        h = 0.0
+        t_new = t
+        while not accepted:
+            if h_abs < min_step:
+                status, ftime = ST_SMALL_STEP, t
+                break
+            t_new = t + h_abs
+            if t_new > t_end:
+                t_new = t_end
+            h = t_new - t
+            h_abs = abs(h)
+            for q in range(n):
+                K[0, q] = f[q]
+            bad = -1
+            for s in range(1, n_stages + 1):
+                if s < n_stages:
+                    yin = ytmp
+                    for q in range(n):
+                        acc = 0.0
+                        for r in range(s):
+                            acc += A[s, r] * K[r, q]
+                        ytmp[q] = y[q] + acc * h
+                    ts = t + C[s] * h
+                else:
+                    yin = ynew
+                    for q in range(n):
+                        acc = 0.0
+                        for r in range(n_stages):
+                            acc += B[r] * K[r, q]
+                        ynew[q] = y[q] + h * acc
+                    ts = t_new
+                _rhs(ts, yin, K[s], S, u, phi)  # the one inlined call site (hot loop)
+                nfev += 1
+                bad = _first_bad(K[s])
+                if bad >= 0:
+                    status, fidx, ftime, fval = ST_NONFINITE, bad, ts, K[s, bad]
+                    break
+            if bad >= 0:
+                break
+            if dop:
+                e5 = 0.0
+                e3 = 0.0
+                for q in range(n):
+                    sc = atol + max(abs(y[q]), abs(ynew[q])) * rtol
+                    a5 = 0.0
+                    a3 = 0.0
+                    for r in range(n_stages + 1):
+                        a5 += K[r, q] * E5[r]
+                        a3 += K[r, q] * E3[r]
+                    e5 += (a5 / sc) ** 2
+                    e3 += (a3 / sc) ** 2
+                if e5 == 0.0 and e3 == 0.0:
+                    err = 0.0
+                else:
+                    err = abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
+            else:
+                acc2 = 0.0
+                for q in range(n):
+                    sc = atol + max(abs(y[q]), abs(ynew[q])) * rtol
+                    a1 = 0.0
+                    for r in range(n_stages + 1):
+                        a1 += K[r, q] * E[r]
+                    acc2 += (a1 * h / sc) ** 2
+                err = math.sqrt(acc2 / n)
+            if err < 1.0:
+                if err == 0.0:
+                    factor = MAX_FACTOR
+                else:
+                    factor = min(MAX_FACTOR, SAFETY * err**exponent)
+                if rejected:
+                    factor = min(1.0, factor)
+                h_abs *= factor
+                accepted = True
+            else:
+                h_abs *= max(MIN_FACTOR, SAFETY * err**exponent)
+                rejected = True
+                rejected_steps += 1
+        if status != ST_OK:
+            break
+        steps += 1
+        if max_nfev >= 0 and nfev > max_nfev:
+            status, ftime = ST_NFEV, t_new
+            t = t_new
+            y, ynew = ynew, y
+            break
+        hi = filled
+        while hi < G and t_grid[hi] <= t_new:
+            hi += 1
+        if hi > filled:  # dense output on the grid points of (t, t_new]
+            if dop:
+                for s in range(AX.shape[0]):
+                    row = n_stages + 1 + s
+                    for q in range(n):
+                        acc = 0.0
+                        for r in range(row):
+                            acc += AX[s, r] * K[r, q]
+                        ytmp[q] = y[q] + acc * h
+                    _rhs_call(t + CX[s] * h, ytmp, K[row], S, u, phi)
+                    nfev += 1
+                for q in range(n):
+                    dy = ynew[q] - y[q]
+                    Q[0, q] = dy
+                    Q[1, q] = h * K[0, q] - dy
+                    Q[2, q] = 2.0 * dy - h * (K[n_stages, q] + K[0, q])
+                    for m in range(DD.shape[0]):
+                        acc = 0.0
+                        for r in range(DD.shape[1]):
+                            acc += DD[m, r] * K[r, q]
+                        Q[3 + m, q] = h * acc
+                nF = DD.shape[0] + 3
+            else:
+                nF = P.shape[1]
+                for q in range(n):
+                    for m in range(nF):
+                        acc = 0.0
+                        for r in range(n_stages + 1):
+                            acc += K[r, q] * P[r, m]
+                        Q[m, q] = acc
+            for g in range(filled, hi):
+                x = (t_grid[g] - t) / h
+                if dop:
+                    for q in range(n):
+                        v = 0.0
+                        for m in range(nF):
+                            v += Q[nF - 1 - m, q]
+                            if m % 2 == 0:
+                                v *= x
+                            else:
+                                v *= 1.0 - x
+                        ytmp[q] = v + y[q]
+                else:
+                    for q in range(n):
+                        v = 0.0
+                        p = 1.0
+                        for m in range(nF):
+                            p *= x
+                            v += Q[m, q] * p
+                        ytmp[q] = h * v + y[q]
+                _sample(t_grid[g], ytmp, S, g, T, Xs, U, store_idx, u, phi, scratch)
+            filled = hi
+        kmax = -1
+        big = -1.0
+        for q in range(n):
+            v = abs(ynew[q])
+            if math.isnan(v):
+                kmax = q
+                break
+            if v > big:
+                big = v
+                kmax = q
+        t = t_new
+        y, ynew = ynew, y
+        for q in range(n):
+            f[q] = K[n_stages, q]
+        if not abs(y[kmax]) <= bound:
+            status = ST_DIVERGED if math.isfinite(y[kmax]) else ST_NONFINITE_STATE
+            fidx, ftime, fval = kmax, t, y[kmax]
+            break
+        if t >= t_end:
+            break
+    rows = filled
+    if status != ST_OK and t > T[filled - 1]:  # keep the failure state as the last row
+        _sample(t, y, S, filled, T, Xs, U, store_idx, u, phi, scratch)
+        rows = filled + 1
+    return T, Xs, U, rows, status, fidx, ftime, fval, nfev, steps, rejected_steps, y
+
+
+@_jit
+def run_one(S, x0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab):
+    """One run from the plant initial state ``x0`` (controllers initialised inside)."""
+    X0 = np.empty(S[6][S[6].shape[0] - 1, 3])
+    _initial_state(t_grid[0], x0, S, X0)
+    return _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab)
+
+
+@_jit
+def _metrics(T, Xs, U, rows, ok, y_last, si, band, window, out):
+    """Per-subsystem metrics of SimulationResult.summary() from x_{i,1} (Xs) and u (U).
+
+    ``out[i] = (ultimate_bound, settling_time, iae_x1, max_abs_u, final_Pihat)``, NaN for
+    "None".
+    """
+    N = si.shape[0]
+    t_last = T[rows - 1]
+    for i in range(N):
+        ub = -math.inf
+        last_out = -1
+        iae = 0.0
+        mu = -math.inf
+        prev = 0.0
+        for r in range(rows):
+            v = abs(Xs[r, i])
+            if T[r] >= t_last - window and (v > ub or math.isnan(v)):
+                ub = v
+            if v > band:
+                last_out = r
+            if r > 0:
+                iae += 0.5 * (T[r] - T[r - 1]) * (v + prev)
+            prev = v
+            w = abs(U[r, i])
+            if w > mu or math.isnan(w):
+                mu = w
+        if not ok:
+            st = math.nan
+        elif last_out < 0:
+            st = T[0]
+        elif last_out + 1 < rows:
+            st = T[last_out + 1]
+        else:
+            st = math.nan
+        out[i, 0] = ub
+        out[i, 1] = st
+        out[i, 2] = iae
+        out[i, 3] = mu
+        out[i, 4] = y_last[si[i, 3] - 1] if si[i, 4] == 0 else math.nan
+
+
+@_jit_parallel
+def run_batch(S, x0s, CPs, amps, t_grid, rtol, atol, max_step, bound, max_nfev, tab, band, window):
+    """Runs ``r = 0..R-1`` in parallel (prange): plant x0 ``x0s[r]``, gains ``CPs[r]``,
+    phi amplitudes ``amps[r]``; per-run metrics, outcome and counters, no trajectories."""
+    R = x0s.shape[0]
+    si = S[6]
+    N = si.shape[0]
+    metrics = np.empty((R, N, 5))
+    info = np.empty((R, 7))  # status, fail index, fail time, fail value, nfev, steps, rejected
+    store_idx = si[:, 1].copy()
+    for r in prange(R):
+        Sr = (S[0], S[1], S[2], S[3], S[4], S[5], si, CPs[r], amps[r])
+        T, Xs, U, rows, status, fidx, ftime, fval, nfev, steps, rej, y_last = run_one(
+            Sr, x0s[r], t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab
+        )
+        _metrics(T, Xs, U, rows, status == ST_OK, y_last, si, band, window, metrics[r])
+        info[r, 0] = status
+        info[r, 1] = fidx
+        info[r, 2] = ftime
+        info[r, 3] = fval
+        info[r, 4] = nfev
+        info[r, 5] = steps
+        info[r, 6] = rej
+    return metrics, info

@@ -1,0 +1,112 @@
+"""Pack a closed loop into the arrays the compiled driver reads (layout in ``driver_src``).
+
+Controller parameters ``CP`` per subsystem, starting at its offset ``o``:
+
+* proposed / nonadaptive (kind 0), length ``4 + 5n``:
+  ``D, delta, rho, sigma, Pihat0, b[n], alpha[n], kappa[n-1], kbar[n], xhat0[n]``
+  (``rho = Pihat0 = 0`` for ``nonadaptive``, as :class:`~resilient_dsc.control.ProposedController`);
+* domination (kind 1), length ``1 + 3n``: ``L, a[n], c[n], xhat0[n]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import DOP853, RK23, RK45
+
+from ...control import DominationGains, Gains, ProposedGains
+from ...model.plant import Plant
+from .codegen import PlantTables
+
+KIND_DSC, KIND_DOMINATION = 0, 1
+
+#: methods the compiled driver runs (SciPy's explicit pairs; tableaux read from SciPy)
+COMPILED_METHODS = ("RK23", "RK45", "DOP853")
+
+
+def gain_vector(g: Gains) -> list[float]:
+    """One subsystem's slice of ``CP`` (see module docstring)."""
+    if isinstance(g, ProposedGains):
+        rho = g.rho if g.adaptive else 0.0
+        pihat0 = g.Pihat0 if g.adaptive else 0.0
+        return [g.D, g.delta, rho, g.sigma, pihat0, *g.b, *g.alpha, *g.kappa, *g.kbar, *g.xhat0]
+    if isinstance(g, DominationGains):
+        if g.L is None:
+            raise ValueError("DominationGains.L is None: choose L first (sim.gain_rule)")
+        return [g.L, *g.a, *g.c, *g.xhat0]
+    raise TypeError(f"unknown gains {g!r}")
+
+
+def controller_size(g: Gains) -> int:
+    """Length of the controller state (2n proposed, n domination)."""
+    return 2 * g.n if isinstance(g, ProposedGains) else g.n
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Integer structure of a closed loop: ``sysint`` (N, 6) and the state size."""
+
+    sysint: np.ndarray
+    n_states: int
+    cp_size: int
+
+
+def layout(plant: Plant, gains: list[Gains]) -> Layout:
+    off = plant.offsets
+    rows, c0, o = [], plant.n_states, 0
+    for i, g in enumerate(gains):
+        size = controller_size(g)
+        kind = KIND_DSC if isinstance(g, ProposedGains) else KIND_DOMINATION
+        rows.append((plant.orders[i], off[i], c0, c0 + size, kind, o))
+        c0 += size
+        o += len(gain_vector(g))
+    return Layout(np.asarray(rows, dtype=np.int64).reshape(-1, 6), c0, o)
+
+
+def gain_array(gains: list[Gains]) -> np.ndarray:
+    return np.asarray([v for g in gains for v in gain_vector(g)], dtype=np.float64)
+
+
+def system_tuple(
+    psi: PlantTables, phi: PlantTables, lay: Layout, cp: np.ndarray, amp: np.ndarray
+) -> tuple:
+    return (psi.it, psi.ft, psi.meta, phi.it, phi.ft, phi.meta, lay.sysint, cp, amp)
+
+
+def tableau(method: str) -> tuple:
+    """``(dop, A, B, C, E, E3, E5, P, D, AX, CX, n_stages, error_order)`` from SciPy's classes."""
+    z1, z2 = np.zeros(1), np.zeros((1, 1))
+    if method == "DOP853":
+        m = DOP853
+        return (
+            True,
+            np.ascontiguousarray(m.A),
+            m.B.copy(),
+            m.C.copy(),
+            z1,
+            m.E3.copy(),
+            m.E5.copy(),
+            z2,
+            np.ascontiguousarray(m.D),
+            np.ascontiguousarray(m.A_EXTRA),
+            m.C_EXTRA.copy(),
+            int(m.n_stages),
+            float(m.error_estimator_order),
+        )
+    m = {"RK23": RK23, "RK45": RK45}[method]
+    return (
+        False,
+        np.ascontiguousarray(m.A, dtype=float),
+        m.B.astype(float),
+        m.C.astype(float),
+        m.E.astype(float),
+        z1,
+        z1,
+        np.ascontiguousarray(m.P, dtype=float),
+        z2,
+        z2,
+        z1,
+        int(m.n_stages),
+        float(m.error_estimator_order),
+    )
