@@ -8,12 +8,14 @@ Public API::
 """
 
 from .control import DominationGains, ProposedGains
+from .design import DesignReport, check
 from .scenarios import Scenario, ScenarioError, list_scenarios, load_scenario
 from .sim import SimulationFailed, SimulationResult, choose_domination_L, simulate
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "DesignReport",
     "DominationGains",
     "ProposedGains",
     "Scenario",
@@ -21,6 +23,7 @@ __all__ = [
     "SimulationFailed",
     "SimulationResult",
     "__version__",
+    "check",
     "choose_domination_L",
     "list_scenarios",
     "load_scenario",

@@ -1,19 +1,31 @@
-"""User input as data: schema, safe expression compiler, shipped examples."""
+"""User input as data: schema, safe expression compiler, shipped examples.
 
-from .expr import ExpressionError, parse
-from .registry import SHIPPED, list_scenarios, load_scenario, shipped_path
-from .schema import Scenario, ScenarioError, SubsystemSpec, load_toml, scenario_from_dict
+Names are resolved lazily (PEP 562) so that ``resilient_dsc.scenarios.expr`` can be imported
+by ``model/`` without importing the schema, which itself builds on ``model/``.
+"""
 
-__all__ = [
-    "SHIPPED",
-    "ExpressionError",
-    "Scenario",
-    "ScenarioError",
-    "SubsystemSpec",
-    "list_scenarios",
-    "load_scenario",
-    "load_toml",
-    "parse",
-    "scenario_from_dict",
-    "shipped_path",
-]
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "ExpressionError": "expr",
+    "parse": "expr",
+    "SHIPPED": "registry",
+    "list_scenarios": "registry",
+    "load_scenario": "registry",
+    "shipped_path": "registry",
+    "Scenario": "schema",
+    "ScenarioError": "schema",
+    "SubsystemSpec": "schema",
+    "load_toml": "schema",
+    "scenario_from_dict": "schema",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
