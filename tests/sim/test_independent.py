@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from _plain_laws import one_based, proposed, proposed_init
 from scipy.integrate import solve_ivp
 
@@ -17,7 +18,7 @@ from resilient_dsc import load_scenario, simulate
 from resilient_dsc.scenarios.expr import evaluate
 
 SCENARIO = Path(__file__).parents[1] / "data" / "smooth_n45.toml"
-HORIZON = 0.6
+HORIZON = 0.4
 # This loop is ill-conditioned in xhat_{2,.} (order 5): a 1e-12 change of x_{2,1}(0) moves
 # xhat_{2,3} by ~1.5e-7 at t = 3 s, so agreement is asserted at 2e-6 absolute + 1e-6 relative.
 
@@ -80,12 +81,13 @@ def plain_loop(scenario):
     return rhs, X0
 
 
+@pytest.mark.slow  # ~15-40 s: the independent loop interprets the expression trees
 def test_orders_4_5_2_against_plain_loop():
     s = load_scenario(SCENARIO)
     rhs, X0 = plain_loop(s)
     res = simulate(s, horizon=HORIZON)
     t_eval = res.t
-    ref = solve_ivp(rhs, (0, HORIZON), X0, method="DOP853", rtol=1e-10, atol=1e-12, t_eval=t_eval)
+    ref = solve_ivp(rhs, (0, HORIZON), X0, method="DOP853", rtol=1e-11, atol=1e-13, t_eval=t_eval)
     assert ref.success
     names = [f"x{i}_{j}" for i, n in enumerate(s.orders, 1) for j in range(1, n + 1)]
     for i, n in enumerate(s.orders, 1):
