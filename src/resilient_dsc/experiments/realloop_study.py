@@ -320,6 +320,28 @@ def study_figures(rows: list[dict], out_dir: str | Path) -> list[Path]:
     ]
 
 
+def write_study(
+    out_dir: str | Path = "docs/img",
+    *,
+    from_json: bool = False,
+    quick: bool = False,
+    progress: Callable[[str], None] | None = print,
+) -> list[Path]:
+    """Run the study (unless ``from_json``), write ``realloop_study.{json,md}`` and the figures
+    into ``out_dir``; ``quick``: Example 2 only, 5 s horizon (a smoke test). Returns the paths."""
+    out = Path(out_dir)
+    data = out / "realloop_study.json"
+    if not from_json:
+        kw = {"examples": ("example2",), "horizons": {"example2": 5.0}} if quick else {}
+        save_rows(run_study(progress=progress, **kw), data)
+    rows = load_rows(data)
+    table = out / "realloop_study.md"
+    table.write_text(study_tables(rows))
+    if progress:
+        progress(study_tables(rows))
+    return [data, table, *study_figures(rows, out)]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m resilient_dsc.experiments.realloop_study [--quick] [--from-json]``."""
     import argparse
@@ -329,15 +351,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--from-json", action="store_true", help="only redo table and figures")
     p.add_argument("--quick", action="store_true", help="Example 2 only, 5 s (smoke test)")
     a = p.parse_args(argv)
-    data = a.out / "realloop_study.json"
-    if not a.from_json:
-        kw = {"examples": ("example2",), "horizons": {"example2": 5.0}} if a.quick else {}
-        rows = run_study(progress=lambda m: print(m, flush=True), **kw)
-        save_rows(rows, data)
-    rows = load_rows(data)
-    (a.out / "realloop_study.md").write_text(study_tables(rows))
-    print(study_tables(rows))
-    for path in study_figures(rows, a.out):
+    for path in write_study(
+        a.out, from_json=a.from_json, quick=a.quick, progress=lambda m: print(m, flush=True)
+    ):
         print("wrote", path)
     return 0
 
