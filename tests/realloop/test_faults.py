@@ -84,3 +84,12 @@ def test_fault_from_the_scenario_scales_phi_in_both_loops():
         np.testing.assert_allclose(r["phi2"][after], 0.3 * ideal["phi2"][after], rtol=1e-14)
         np.testing.assert_allclose(r["phi2"][~after], ideal["phi2"][~after], rtol=1e-14)
         np.testing.assert_allclose(r["phi1"], ideal["phi1"], rtol=1e-14)
+
+
+def test_a_fault_at_time_zero_initialises_the_controllers_from_the_faulted_output():
+    sc = scenario_with(sub1={"fault": {"type": "step", "time": 0.0, "value": 0.5}})
+    for kw in ({}, {"sample_period": 0.005}):
+        r = simulate(sc, horizon=0.05, **kw)
+        # nubar_{1,2}(0) = nu_{1,2}(0) = -alpha_{1,1} y_1(0), y_1(0) = 0.5 * phi_1(0) * x_{1,1}(0)
+        assert r["nubar1_2"][0] == pytest.approx(-4.0 * 0.5 * 1.0 * 0.7, rel=1e-14)
+        assert r["y1"][0] == pytest.approx(0.35, rel=1e-14)

@@ -49,6 +49,15 @@ class DeviceClosedLoop(ClosedLoop):
             if h is not None:
                 phi[i] *= h(t)
 
+    def initial_state(self, t0: float = 0.0) -> np.ndarray:
+        """``X(0)`` with each controller initialised from its faulted ``y_i(0)`` (SPEC §3)."""
+        X = np.zeros(self.n_states)
+        X[: self.plant.n_states] = self.plant.x0
+        y = self.measurements(t0, X)
+        for i, c in enumerate(self.controllers):
+            X[self._slices[i]] = c.init(float(y[i]))
+        return X
+
     def measurements(self, t: float, X: np.ndarray) -> np.ndarray:
         phi = [0.0] * self.plant.N
         self._phi_now(t, phi)
