@@ -53,6 +53,7 @@ def summary_table(results: Iterable[SimulationResult], *, markdown: bool = False
     head = [h for _, h, _ in SUMMARY_COLUMNS]
     body = [[_fmt(row[k], spec) for k, _, spec in SUMMARY_COLUMNS] for row in rows]
     if markdown:
+        head = [h.replace("|", "\\|") for h in head]
         lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         lines += ["| " + " | ".join(r) + " |" for r in body]
         return "\n".join(lines)
@@ -62,5 +63,6 @@ def summary_table(results: Iterable[SimulationResult], *, markdown: bool = False
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
     lines = [fmt.format(*head), fmt.format(*("-" * w for w in widths))]
     lines += [fmt.format(*r) for r in body]
+    lines = [line.rstrip() for line in lines]
     notes = [f"{r.scenario}/{r.controllers[0]}: {r.message}" for r in results if not r.ok]
     return "\n".join(lines + notes)
