@@ -28,6 +28,10 @@ SAMPLE_PERIODS: tuple[float | None, ...] = (None, 0.001, 0.002, 0.005, 0.01)
 U_MAXES = (math.inf, 200.0, 100.0, 50.0, 20.0, 10.0, 5.0)
 UMAX_SAMPLE_PERIOD = 0.001  #: Ts of the saturation sweep, s
 STABLE_BOUND = 0.05  #: max |x_{i,1}| over the last 5 s for a run to count as stabilised
+#: extra sweep values per example, where every standard value stabilises (cheap for Example 2)
+EXTRA: dict[str, dict[str, tuple]] = {
+    "example2": {"sample_periods": (0.02, 0.03, 0.05), "u_maxes": (2.0, 1.0)},
+}
 MAX_NFEV = 6_000_000  #: RHS budget per run (continuous Example 1 needs ~1.3e6 per 10 s)
 
 
@@ -63,18 +67,22 @@ def run_study(
     u_maxes: Sequence[float] = U_MAXES,
     *,
     horizons: dict[str, float] | None = None,
+    extra: dict[str, dict[str, tuple]] | None = None,
     progress: Callable[[str], None] | None = print,
 ) -> list[dict]:
-    """Run both sweeps; return one row per run (see :func:`_row` for the keys)."""
+    """Run both sweeps (plus ``extra`` values per example, default :data:`EXTRA`); return one
+    row per run (see :func:`_row` for the keys)."""
     from ..sim import simulate
 
     horizons = horizons or {}
+    extra = EXTRA if extra is None else extra
     jobs = []
     for ex in examples:
+        more = extra.get(ex, {})
         for c in controllers:
-            for Ts in sample_periods:
+            for Ts in (*sample_periods, *more.get("sample_periods", ())):
                 jobs.append((ex, c, "sample_period", Ts, math.inf))
-            for um in u_maxes:
+            for um in (*u_maxes, *more.get("u_maxes", ())):
                 jobs.append((ex, c, "u_max", UMAX_SAMPLE_PERIOD, um))
     rows = []
     for k, (ex, c, sweep, Ts, um) in enumerate(jobs, 1):
@@ -153,10 +161,12 @@ def stability_limits(rows: list[dict]) -> list[dict]:
             ]
             ts_rows.sort(key=lambda r: -1.0 if r["sample_period"] is None else r["sample_period"])
             best_ts = "none"
-            for r in ts_rows:
+            for k, r in enumerate(ts_rows):
                 if not stabilises(r):
                     break
                 best_ts = _ts_label(r["sample_period"])
+                if k == len(ts_rows) - 1:
+                    best_ts = f">= {best_ts} (largest tested)"
             um_rows = [
                 r
                 for r in rows
@@ -164,10 +174,12 @@ def stability_limits(rows: list[dict]) -> list[dict]:
             ]
             um_rows.sort(key=lambda r: -r["u_max"])
             best_um = "none"
-            for r in um_rows:
+            for k, r in enumerate(um_rows):
                 if not stabilises(r):
                     break
                 best_um = "inf" if math.isinf(r["u_max"]) else f"{r['u_max']:g}"
+                if k == len(um_rows) - 1:
+                    best_um = f"<= {best_um} (smallest tested)"
             out.append(
                 {"example": ex, "controller": c, "largest_Ts": best_ts, "smallest_u_max": best_um}
             )
@@ -229,7 +241,7 @@ def _plot_sweep(rows, sweep: str, path: Path) -> Path:
         sel = [r for r in rows if r["sweep"] == sweep and r["example"] == ex]
         finite = [r["ultimate_bound"] for r in sel if r["status"] == "ok"]
         ceiling = 10 ** math.ceil(math.log10(max(finite + [1.0]))) * 3
-        floor = max(min([v for v in finite if v > 0] + [1e-6]) / 3, 1e-9)
+        floor = min([v for v in finite if v > 0] + [1e-6]) / 3  # only exact zeros are lifted
         for c in dict.fromkeys(r["controller"] for r in sel):
             cr = [r for r in sel if r["controller"] == c]
             if sweep == "sample_period":
@@ -252,27 +264,31 @@ def _plot_sweep(rows, sweep: str, path: Path) -> Path:
         ax.axhline(ceiling, color="0.8", lw=0.8)
         ax.text(
             0.02,
-            0.97,
-            f"x = diverged (drawn at {ceiling:g})",
+            0.02,
+            f"x: diverged or RHS budget exceeded (drawn at {ceiling:g}); dashed: {STABLE_BOUND:g}",
             transform=ax.transAxes,
-            va="top",
+            va="bottom",
             fontsize=8,
             color="0.3",
         )
         ax.set_yscale("log")
+        ax.set_ylim(floor / 30, ceiling * 4)  # room for the note at the bottom
         ax.set_xscale("log")
         if sweep == "sample_period":
-            ticks = [0.5, 1, 2, 5, 10]
-            ax.set_xticks(ticks, ["cont.", "1", "2", "5", "10"])
+            ticks = sorted(
+                {0.5 if r["sample_period"] is None else r["sample_period"] * 1e3 for r in sel}
+            )
+            labels = ["cont." if v == 0.5 else f"{v:g}" for v in ticks]
             ax.set_xlabel("sample period Ts (ms); cont. = continuous controller")
         else:
-            ticks = [5, 10, 20, 50, 100, 200, 1000]
-            ax.set_xticks(ticks, ["5", "10", "20", "50", "100", "200", "inf"])
+            ticks = sorted({1000.0 if math.isinf(r["u_max"]) else r["u_max"] for r in sel})
+            labels = ["inf" if v == 1000.0 else f"{v:g}" for v in ticks]
             ax.set_xlabel(f"actuator limit u_max (Ts = {UMAX_SAMPLE_PERIOD * 1e3:g} ms)")
+        ax.set_xticks(ticks, labels)
         ax.minorticks_off()
         ax.set_ylabel("ultimate bound max_i |x_i1| over last 5 s")
         ax.set_title(ex)
-        ax.legend(fontsize=8, loc="center right")
+        ax.legend(fontsize=8, loc="best")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=130)
     return path
@@ -280,20 +296,20 @@ def _plot_sweep(rows, sweep: str, path: Path) -> Path:
 
 def _plot_saturated_run(path: Path, example: str = "example1", u_max: float = 50.0) -> Path:
     """x_{1,1} and u_1 of ``example`` under the proposed law: continuous vs Ts = 1 ms with
-    and without ``u_max`` (first 2 s)."""
+    and without ``u_max`` (first 6 s)."""
     from matplotlib.figure import Figure
 
     from ..sim import simulate
 
     runs = [
-        ("continuous, no limit", simulate(example, horizon=2.0)),
+        ("continuous, no limit", simulate(example, horizon=6.0)),
         (
             f"Ts = {UMAX_SAMPLE_PERIOD * 1e3:g} ms, no limit",
-            simulate(example, horizon=2.0, sample_period=UMAX_SAMPLE_PERIOD),
+            simulate(example, horizon=6.0, sample_period=UMAX_SAMPLE_PERIOD),
         ),
         (
             f"Ts = {UMAX_SAMPLE_PERIOD * 1e3:g} ms, u_max = {u_max:g}",
-            simulate(example, horizon=2.0, sample_period=UMAX_SAMPLE_PERIOD, u_max=u_max),
+            simulate(example, horizon=6.0, sample_period=UMAX_SAMPLE_PERIOD, u_max=u_max),
         ),
     ]
     fig = Figure(figsize=(8.0, 6.0), layout="constrained")
@@ -301,8 +317,8 @@ def _plot_saturated_run(path: Path, example: str = "example1", u_max: float = 50
     for label, r in runs:
         ax1.plot(r.t, r["x1_1"], label=label)
         ax2.plot(r.t, r["u1"], label=label, drawstyle="steps-post")
-    ax1.set_ylabel("x_1,1")
-    ax2.set_ylabel("applied input u_1")
+    ax1.set_ylabel("state x_1,1 (dimensionless)")
+    ax2.set_ylabel("applied input u_1 (dimensionless)")
     ax2.set_xlabel("time t (s)")
     ax2.set_yscale("symlog", linthresh=10)
     ax1.set_title(f"{example}, proposed controller")
