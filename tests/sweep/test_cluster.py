@@ -147,9 +147,23 @@ def test_a_run_that_kills_its_worker_twice_is_recorded_failed(tmp_path, client):
             os._exit(1)  # the worker process dies, as a segfault would kill it
         return run_task(ref, settings, units)
 
-    table = sweep(
-        spec, out=tmp_path / "o", client=client, plots=False, progress=False, task_fn=crashing_task
-    )
+    result = {}
+
+    def target():
+        result["t"] = sweep(
+            spec,
+            out=tmp_path / "o",
+            client=client,
+            plots=False,
+            progress=False,
+            task_fn=crashing_task,
+        )
+
+    th = threading.Thread(target=target)
+    th.start()
+    th.join(180)
+    assert not th.is_alive(), "the sweep hung after worker deaths"
+    table = result["t"]
     status = {
         k: (s, m)
         for k, s, m in zip(
@@ -228,3 +242,24 @@ def test_driver_sigkill_then_rerun_gives_every_row_once(tmp_path, client, capsys
     assert table.num_rows == 72 and len(set(keys(table))) == 72
     assert rows_on_disk(out) == 72  # nothing written twice
     assert len(store.read_meta(out)["sessions"]) == 2
+
+
+def test_a_cluster_without_workers_stops_the_sweep_resumably(tmp_path, monkeypatch):
+    from distributed import Client, LocalCluster
+
+    from resilient_dsc.errors import SimulationError
+    from resilient_dsc.sweep import execute
+
+    monkeypatch.setattr(execute, "WATCH_S", 0.2)
+    monkeypatch.setattr(execute, "NO_WORKER_S", 0.5)
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=":0") as cluster:
+        with Client(cluster) as empty:
+            with pytest.raises(SimulationError, match="no worker for 0 s.*rerun the same"):
+                sweep(
+                    write_spec(tmp_path),
+                    out=tmp_path / "o",
+                    client=empty,
+                    plots=False,
+                    progress=False,
+                )
+    assert store.read_meta(tmp_path / "o")["sessions"][0].get("finished") is None

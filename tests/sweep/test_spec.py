@@ -92,7 +92,8 @@ phi_phase = {uniform = [0.0, 6.283185307179586]}
         ),
         (
             {"grid": {"phi_amplitude": {"values": [0.1]}}},
-            r"grid: varying phi_i needs both phi_amplitude and phi_frequency; missing phi_frequency",
+            r"grid: varying phi_i needs both phi_amplitude and phi_frequency; "
+            r"missing phi_frequency",
         ),
         ({"grid": {**BASE["grid"], "gain.Q": {"values": [1.0]}}}, r"grid\.gain\.Q: unknown gain"),
         ({"grid": {**BASE["grid"], "gain.D[2]": {"values": [1.0]}}}, r"gain 'D' is a scalar"),

@@ -155,7 +155,7 @@ def sweep(
             bar.update(len(rows), sum(r["status"] == "failed" for r in rows))
 
         with _client(client, scheduler, workers) as c:
-            n_workers = n_workers_of(c)
+            n_workers = max(1, n_workers_of(c))
             size = spec.batch_size or default_batch_size(len(todo), n_workers)
             t0 = time.perf_counter()
             bar.start()

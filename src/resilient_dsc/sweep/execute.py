@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import time
 import uuid
 from collections.abc import Callable, Iterator
 
@@ -25,6 +26,8 @@ from .run import RunPoint, RunSettings, ScenarioRef, failed_row, run_task
 
 Unit = tuple[RunPoint, str]
 ALLOWED_FAILURES = 1  #: worker deaths a task survives on our LocalCluster (2nd: KilledWorker)
+WATCH_S = 5.0  #: seconds between checks that the cluster still has workers
+NO_WORKER_S = 120.0  #: give up (resumably) after this long without any worker
 
 
 def default_batch_size(n_units: int, n_workers: int) -> int:
@@ -63,15 +66,24 @@ def connect(address: str) -> Iterator:
     """A client of an existing ``dask.distributed`` scheduler at ``address``."""
     from distributed import Client
 
-    with Client(address, timeout="20s") as client:
+    from ..errors import InputError
+
+    try:
+        client = Client(address, timeout="20s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(
+            f"--scheduler: cannot reach a dask scheduler at {address!r}: {exc}"
+        ) from None
+    with client:
         yield client
 
 
-def n_workers_of(client) -> int:
+def n_workers_of(client, default: int = 1) -> int:
+    """Workers known to the scheduler (``default`` if it cannot be asked)."""
     try:
-        return max(1, len(client.scheduler_info().get("workers", {})))
+        return len(client.nthreads())
     except Exception:  # pragma: no cover - scheduler without info
-        return 1
+        return default
 
 
 def run_units(
@@ -89,7 +101,7 @@ def run_units(
     units run one task at a time, alone on the cluster, so a second worker death can be
     blamed on the one run in flight (recorded ``failed``), not on its neighbours.
     """
-    from distributed import KilledWorker, as_completed
+    from distributed import KilledWorker
     from distributed.client import FutureCancelledError
 
     token = uuid.uuid4().hex[:8]
@@ -123,13 +135,44 @@ def run_units(
 
     futures = {submit(b): b for b in batches(units, batch_size)}
     quarantine: list[Unit] = []
-    for fut in as_completed(list(futures)):
-        batch = futures.pop(fut)
-        rows = outcome(fut, batch, alone=False)
-        if rows is None:
-            quarantine.extend(batch)
-        else:
-            on_rows(rows)
+    pending = set(futures)
+    while pending:
+        done, pending = finished(client, pending)
+        for fut in done:
+            batch = futures.pop(fut)
+            rows = outcome(fut, batch, alone=False)
+            if rows is None:
+                quarantine.extend(batch)
+            else:
+                on_rows(rows)
     for unit in quarantine:
         fut = submit([unit])
+        finished(client, {fut})
         on_rows(outcome(fut, [unit], alone=True))
+
+
+def finished(client, pending: set) -> tuple[set, set]:
+    """Wait until some of ``pending`` finish: ``(done, still pending)``.
+
+    Raises :class:`~resilient_dsc.errors.SimulationError` when the cluster has had no
+    worker for :data:`NO_WORKER_S` seconds (every finished task is already on disk).
+    """
+    from distributed import wait
+
+    from ..errors import SimulationError
+
+    since = None
+    while True:
+        try:
+            done, rest = wait(list(pending), timeout=WATCH_S, return_when="FIRST_COMPLETED")
+            return set(done), set(rest)
+        except TimeoutError:
+            if n_workers_of(client, default=0) > 0:
+                since = None
+            elif since is None:
+                since = time.monotonic()
+            elif time.monotonic() - since > NO_WORKER_S:
+                raise SimulationError(
+                    f"the Dask cluster has had no worker for {NO_WORKER_S:.0f} s; the results "
+                    "finished so far are saved: rerun the same command to resume"
+                ) from None

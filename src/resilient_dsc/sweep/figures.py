@@ -95,14 +95,19 @@ def _title_scope(table: pa.Table, plan: Plan) -> str:
     return f"worst case over the {per_cell} run(s) per cell"
 
 
-def map_figure(c: Cells, controller: str, plan: Plan, scope: str) -> Figure:
-    """Ultimate bound over amplitude x frequency, log colours; unstable cells hatched,
-    diverged/failed cells grey with an x."""
-    fig = Figure(figsize=(7.5, 5.5), layout="constrained")
-    ax = fig.add_subplot()
-    finite = c.bound[np.isfinite(c.bound) & (c.bound > 0)]
+def colour_range(all_cells: list[Cells]) -> tuple[float, float]:
+    """One log colour range for every map of a sweep, so equal colours mean equal bounds."""
+    finite = np.concatenate([c.bound[np.isfinite(c.bound) & (c.bound > 0)] for c in all_cells])
     lo = max(float(finite.min()), 1e-14) if finite.size else 1e-6
     hi = max(float(finite.max()), lo * 10) if finite.size else 1.0
+    return lo, hi
+
+
+def map_figure(c: Cells, controller: str, plan: Plan, scope: str, lo: float, hi: float) -> Figure:
+    """Ultimate bound over amplitude x frequency, log colours on [lo, hi]; unstable cells
+    hatched, diverged/failed cells grey with an x."""
+    fig = Figure(figsize=(7.5, 5.5), layout="constrained")
+    ax = fig.add_subplot()
     shown = np.where(np.isin(c.status, ["stable", "unstable"]), np.clip(c.bound, lo, hi), np.nan)
     W, A = c.frequencies.size, c.amplitudes.size
     mesh = ax.pcolormesh(
@@ -115,7 +120,7 @@ def map_figure(c: Cells, controller: str, plan: Plan, scope: str) -> Figure:
     )
     ax.set_facecolor("0.8")
     bar = fig.colorbar(mesh, ax=ax)
-    bar.set_label("worst ultimate bound max_i |x_i,1| over the last 5 s")
+    bar.set_label("worst ultimate bound max_i |x_i,1| over the last 5 s\n(same scale in every map)")
     sb = plan.spec.stable_bound
     if lo <= sb <= hi:
         bar.ax.axhline(sb, color="red", lw=2)
@@ -221,9 +226,10 @@ def write_figures(table: pa.Table, plan: Plan, out: Path) -> list[Path]:
     out = Path(out)
     written, bounds = [], {}
     scope = _title_scope(table, plan)
-    for controller in plan.spec.controllers:
-        c = cells(table, controller)
-        fig = map_figure(c, controller, plan, scope)
+    all_cells = {controller: cells(table, controller) for controller in plan.spec.controllers}
+    lo, hi = colour_range(list(all_cells.values()))
+    for controller, c in all_cells.items():
+        fig = map_figure(c, controller, plan, scope, lo, hi)
         path = out / f"map_{controller}.png"
         fig.savefig(path, dpi=110)
         written.append(path)

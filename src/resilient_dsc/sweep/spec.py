@@ -401,7 +401,7 @@ def _grid_axis(name: str, table, fail) -> GridAxis:
 
 
 def _spaced(start: float, stop: float, num: int, scale: str) -> tuple[float, ...]:
-    """``num`` values from start to stop inclusive, linear or logarithmic (numpy semantics)."""
+    """``num`` values from start to stop inclusive, linear or logarithmic, 12 digits."""
     import numpy as np
 
     if num == 1:
@@ -411,7 +411,8 @@ def _spaced(start: float, stop: float, num: int, scale: str) -> tuple[float, ...
         vals[0], vals[-1] = start, stop
     else:
         vals = np.linspace(start, stop, num)
-    return tuple(float(v) for v in vals)
+    # 12 significant digits: 0.39999999999999997 from linspace is the 0.4 the user meant
+    return tuple(float(f"{v:.12g}") for v in vals)
 
 
 def _random_axis(name: str, table, fail) -> RandomAxis:
