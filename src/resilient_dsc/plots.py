@@ -449,6 +449,7 @@ def plot_inputs(
     title: str | None = None,
     subsystems: Sequence[int] | None = None,
     panel_titles: Sequence[str] | None = None,
+    zoom: float | None = None,
 ) -> FigureLike:
     """Control inputs ``u_i`` (one axes per subsystem), one line per run.
 
@@ -464,6 +465,8 @@ def plot_inputs(
         1-based subsystems to show; all by default.
     panel_titles : sequence of str, optional
         One axes title per shown subsystem (e.g. ``"(a) $u_1$"``).
+    zoom : float, optional
+        Add an inset showing the first ``zoom`` seconds (where the peaking happens).
     """
     order = _check_results(results, 1)
     shown = list(subsystems) if subsystems is not None else list(range(1, results[order[0]].N + 1))
@@ -479,8 +482,26 @@ def plot_inputs(
             ax, lines, _ylabel([name], units), title=panel_titles[k] if panel_titles else None
         )
         ax.tick_params(labelbottom=True)
+        if zoom is not None:
+            _zoom_inset(ax, results, order, name, zoom)
     fig.suptitle(title if title is not None else "Control inputs")
     return fig
+
+
+def _zoom_inset(
+    ax: Axes, results: Mapping[str, SimulationResult], order: list[str], name: str, zoom: float
+) -> None:
+    """Inset on the first ``zoom`` seconds of signal ``name`` (finite values only)."""
+    inset = ax.inset_axes([0.56, 0.42, 0.42, 0.52])
+    for p, key in enumerate(order):
+        r = results[key]
+        keep = (r.t <= zoom) & np.isfinite(r[name])
+        style = {k: v for k, v in _style(key, p).items() if k in ("color", "ls", "lw")}
+        inset.plot(r.t[keep], r[name][keep], **style)
+    inset.set_xlim(0.0, zoom)
+    inset.set_title(f"first {zoom:g} s", fontsize=7, pad=2)
+    inset.tick_params(labelsize=7)
+    inset.grid(alpha=0.3)
 
 
 def plot_pihat(

@@ -157,6 +157,9 @@ def _estimates_figure(runs: Runs, i: int, units: Mapping[str, str], prefix: str)
     return fig
 
 
+INPUT_ZOOM = 1.0  #: seconds shown in the inset of Figs. 4 and 13 (the peaking of u_i)
+
+
 def _inputs_figure(
     runs: Runs, units: Mapping[str, str], suptitle: str, lettered: bool = False
 ) -> FigureLike:
@@ -165,7 +168,12 @@ def _inputs_figure(
     fig = new_figure((8.0, max(4.8, 2.2 * n_sub)))
     titles = [f"{_letter(k)} {signal_symbol(f'u{k + 1}')}" for k in range(n_sub)]
     plot_inputs(
-        runs, units=units, fig=fig, title=suptitle, panel_titles=titles if lettered else None
+        runs,
+        units=units,
+        fig=fig,
+        title=suptitle,
+        panel_titles=titles if lettered else None,
+        zoom=INPUT_ZOOM,
     )
     fig.suptitle(suptitle, fontsize=12, fontweight="bold")
     return fig
