@@ -31,13 +31,19 @@ def test_run_ids_are_stable_and_draws_reproducible(tmp_path):
     # common random numbers: sample s has the same draws at every grid point
     draws = {(q.sample, q.get("x0_scale"), q.get("phi_phase_2")) for q in a}
     assert len(draws) == 2
-    # independent computation of the draws: default_rng(7), x0_scale then phi_phase (2 x 3)
+    # independent computation of the draws: default_rng(7), sample by sample: x0_scale, then
+    # phi_phase_1..3
     rng = np.random.default_rng(7)
-    x0 = rng.uniform(0.5, 1.5, size=(2, 1))
-    ph = rng.uniform(0.0, 2 * np.pi, size=(2, 3))
-    first = a[0]
-    assert first.sample == 0 and first.get("x0_scale") == x0[0, 0]
-    assert [first.get(f"phi_phase_{i}") for i in (1, 2, 3)] == list(ph[0])
+    x0, ph = [], []
+    for _ in range(2):
+        x0.append(rng.uniform(0.5, 1.5))
+        ph.append(list(rng.uniform(0.0, 2 * np.pi, size=3)))
+    for q in a:
+        assert q.get("x0_scale") == x0[q.sample]
+        assert [q.get(f"phi_phase_{i}") for i in (1, 2, 3)] == ph[q.sample]
+    # more samples keep the earlier ones (and their ids): a resume only runs the new ones
+    more = {p.run_id for p in expand_runs(replace(spec, samples=5), 3)}
+    assert {p.run_id for p in a} < more and len(more) == 20
     # another seed gives other draws, hence other ids
     other = replace(spec, seed=8)
     assert {p.run_id for p in expand_runs(other, 3)}.isdisjoint({p.run_id for p in a})

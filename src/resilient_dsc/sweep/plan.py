@@ -4,8 +4,8 @@ Everything that can refuse the input happens here, before any worker starts: the
 is loaded, every gain combination is built once, the domination L is chosen once.
 
 Determinism: the grid is the full factorial of the ``[grid]`` axes in spec order; the
-``[random]`` draws come from ``numpy.random.default_rng(seed)`` in a fixed order (axis by
-axis in spec order, ``samples`` draws each, ``phi_phase`` one column per subsystem) and the
+``[random]`` draws come from ``numpy.random.default_rng(seed)`` in a fixed order (sample by
+sample, each axis in spec order, ``phi_phase`` one value per subsystem) and the
 *same* ``samples`` draws are used at every grid point (common random numbers: cells of a map
 differ only by their grid values). ``run_id`` is the first 16 hex digits of the SHA-256 of
 the canonical JSON of the run's axis values, so the same spec gives the same ids.
@@ -90,25 +90,29 @@ def columns_of(spec: SweepSpec, N: int) -> tuple[str, ...]:
 
 
 def draw_samples(spec: SweepSpec, N: int) -> list[dict[str, float]]:
-    """The ``samples`` Monte Carlo draws (same at every grid point), in a fixed order."""
+    """The ``samples`` Monte Carlo draws (same at every grid point), in a fixed order.
+
+    Sample-major: sample 1 draws every axis (spec order; ``phi_phase`` N values), then
+    sample 2, ... so raising ``samples`` keeps the earlier samples and their run ids: a
+    resumed sweep with more samples only runs the new ones.
+    """
     if not spec.random:
         return [{}]
     rng = np.random.default_rng(spec.seed)
-    draws: list[dict[str, float]] = [{} for _ in range(spec.samples)]
-    for axis in spec.random:
-        width = N if axis.name == "phi_phase" else 1
-        if axis.dist == "uniform":
-            vals = rng.uniform(axis.low, axis.high, size=(spec.samples, width))
-        else:
-            vals = np.exp(
-                rng.uniform(math.log(axis.low), math.log(axis.high), size=(spec.samples, width))
-            )
-        for s in range(spec.samples):
-            if axis.name == "phi_phase":
-                for i in range(N):
-                    draws[s][f"phi_phase_{i + 1}"] = float(vals[s, i])
+    draws: list[dict[str, float]] = []
+    for _ in range(spec.samples):
+        draw: dict[str, float] = {}
+        for axis in spec.random:
+            width = N if axis.name == "phi_phase" else 1
+            if axis.dist == "uniform":
+                vals = rng.uniform(axis.low, axis.high, size=width)
             else:
-                draws[s][axis.name] = float(vals[s, 0])
+                vals = np.exp(rng.uniform(math.log(axis.low), math.log(axis.high), size=width))
+            if axis.name == "phi_phase":
+                draw.update({f"phi_phase_{i + 1}": float(vals[i]) for i in range(N)})
+            else:
+                draw[axis.name] = float(vals[0])
+        draws.append(draw)
     return draws
 
 
