@@ -226,3 +226,17 @@ def test_bad_gain_values_are_refused_before_running():
     data["grid"].pop("gain.D")
     data["grid"]["gain.b"] = {"values": [5.0]}  # b = (5, 5): s^2 + 5 s + 5 is Hurwitz
     assert make_plan(spec_from_dict(data)).runs
+
+
+def test_backend_auto_falls_back_to_reference_without_the_compiled_module(tmp_path, monkeypatch):
+    import sys
+
+    from resilient_dsc.sweep.api import resolve_backend
+
+    plan = make_plan(load_spec(write_spec(tmp_path)))
+    assert resolve_backend("reference", plan) == ("reference", "asked for in the spec")
+    monkeypatch.setitem(sys.modules, "resilient_dsc.sim.compiled", None)  # import fails
+    backend, why = resolve_backend("auto", plan)
+    assert backend == "reference" and "compiled backend unavailable" in why
+    with pytest.raises(InputError, match=r"tiny\.toml: backend: 'compiled' is not usable"):
+        resolve_backend("compiled", plan)

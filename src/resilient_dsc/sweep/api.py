@@ -32,13 +32,8 @@ def resolve_backend(choice: str, plan: Plan) -> tuple[str, str]:
 
         point, controller = plan.units[0]
         probe = run_scenario(plan.base, point, controller, plan.settings)
-        simulate(
-            probe,
-            horizon=min(0.2, plan.settings.horizon),
-            output_step=None,
-            backend="compiled",
-            **dict(plan.settings.solver),
-        )
+        T = min(0.2, plan.settings.horizon)
+        simulate(probe, horizon=T, output_step=T, backend="compiled", **dict(plan.settings.solver))
     except Exception as exc:
         if choice == "compiled":
             raise InputError(
@@ -72,6 +67,8 @@ def prepare(spec: SweepSpec, out: Path) -> tuple[Plan, dict, pa.Table | None]:
         )
     if meta is not None:  # resume with what the earlier sessions used
         backend, why = meta["backend"], "as recorded in sweep.json"
+        if backend == "compiled":  # refuse now rather than record every run 'failed'
+            resolve_backend("compiled", plan)
         L = meta.get("domination_L")
     else:
         backend, why = resolve_backend(spec.backend, plan)
