@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...model.plant import Plant
-from ...scenarios.expr import Binary, Call, Expr, Num, Unary, Var, emit
+from ...scenarios.expr import Binary, Call, Expr, Num, Unary, Var, emit, evaluate, variables_of
 
 _STATE = re.compile(r"^x(\d+)_(\d+)$")
 
@@ -48,6 +48,10 @@ class _Canon:
         self.foreign: list[int] = []  # plant-state indices of foreign x_{l,1}
 
     def __call__(self, e: Expr) -> Expr:
+        if not isinstance(e, Num) and not variables_of(e):
+            # a constant subtree such as (g/l_m): folded here with the same IEEE double
+            # arithmetic the reference path does at run time, then lifted as one parameter
+            e = Num(evaluate(e, {}))
         if isinstance(e, Num):
             self.params.append(e.value)
             return Var(f"_p{len(self.params) - 1}")
@@ -56,8 +60,9 @@ class _Canon:
         if isinstance(e, Unary):
             return Unary(e.op, self(e.operand))
         if isinstance(e, Binary):
-            if e.op == "**" and isinstance(e.right, Num):
-                return Binary(e.op, self(e.left), e.right)  # literal exponent (emit's x*x)
+            if e.op == "**" and not variables_of(e.right):
+                # literal exponent, so emit keeps writing x*x for x**2
+                return Binary(e.op, self(e.left), Num(evaluate(e.right, {})))
             return Binary(e.op, self(e.left), self(e.right))
         if isinstance(e, Call):
             return Call(e.func, tuple(self(a) for a in e.args))
@@ -112,8 +117,9 @@ def psi_groups(plant: Plant) -> list[ShapeGroup]:
 def phi_groups(plant: Plant) -> list[ShapeGroup]:
     """Group every phi_i(t) of ``plant`` by canonical shape."""
     groups: dict[str, ShapeGroup] = {}
+    off = plant.offsets  # a property computing a cumsum: once, not per subsystem
     for i, s in enumerate(plant.subsystems, 1):
-        c = _Canon(i, plant.offsets)
+        c = _Canon(i, off)
         tree = c(s.sensitivity)
         npar = len(c.params)
         src = emit(tree, {"t": "t", **{f"_p{m}": f"ft[q + {m}]" for m in range(npar)}})

@@ -1,0 +1,367 @@
+"""``simulate_batch``: many variations of one scenario, in parallel, metrics out.
+
+A *variation* is a dict; every key is optional (``{}`` is the scenario itself):
+
+==================  ========================================================================
+``x0``              plant initial state, one list per subsystem: ``[[0.7, 0], [0.5, 0.4], ...]``
+``x0_scale``        factor on the plant initial state (applied after ``x0``)
+``gains``           controller-parameter overrides: a dict applied to every subsystem
+                    (``{"rho": 20, "alpha": [4, 2]}``) or a list with one dict (or ``None``)
+                    per subsystem; field names of :class:`~resilient_dsc.ProposedGains` /
+                    :class:`~resilient_dsc.DominationGains`, validated as there
+``phi_amplitude``   scales each sensitivity about 1: ``phi_i -> 1 + a_i (phi_i - 1)``; a number
+                    (all subsystems) or one number per subsystem
+==================  ========================================================================
+
+With ``backend="compiled"`` the runs go to one Numba ``prange`` loop over all cores
+(``workers`` threads), each run integrating the closed loop and reducing its own trajectory to
+the metrics of :meth:`SimulationResult.summary` inside compiled code: no trajectory is kept, so
+memory stays flat (a ring of 10^4 pendulums needs a few hundred MB). ``backend="reference"``
+runs the same variations one by one through :func:`~resilient_dsc.simulate` (for checks).
+``return_trajectories=True`` runs each variation through ``simulate`` and also returns its
+:class:`SimulationResult`.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import fields, replace
+from typing import Any
+
+import numpy as np
+
+from ..control import DominationGains, GainError, Gains, ProposedGains
+from ..errors import InputError
+from ..scenarios import Scenario, load_scenario
+from ..scenarios.expr import Binary, Num
+from .result import SETTLING_THRESHOLD, STATUS_MESSAGES, ULTIMATE_WINDOW
+from .simulate import BACKENDS, output_grid, resolve_gains, simulate, solver_options
+
+VARIATION_KEYS = ("x0", "x0_scale", "gains", "phi_amplitude")
+CHUNK = 256  #: runs per compiled call (progress is reported between chunks)
+
+
+# ----------------------------------------------------------------------------- variations
+def _fail(k: int, key: str, msg: str):
+    raise InputError(f"variations[{k}]: {key}: {msg}")
+
+
+def _per_subsystem(k: int, key: str, value, N: int) -> list:
+    if isinstance(value, list | tuple):
+        if len(value) != N:
+            _fail(k, key, f"expected one entry per subsystem ({N}), got {len(value)}")
+        return list(value)
+    return [value] * N
+
+
+def variation_x0(scenario: Scenario, var: Mapping, k: int) -> list[tuple[float, ...]]:
+    """Plant initial states of variation ``k`` (``x0`` then ``x0_scale``)."""
+    x0 = [s.model.x0 for s in scenario.subsystems]
+    if "x0" in var:
+        given = var["x0"]
+        if not isinstance(given, list | tuple) or len(given) != scenario.N:
+            _fail(k, "x0", f"expected {scenario.N} lists (one per subsystem), got {given!r}")
+        out = []
+        for i, (xi, old) in enumerate(zip(given, x0, strict=True), 1):
+            try:
+                xi = tuple(float(v) for v in xi)
+            except (TypeError, ValueError):
+                _fail(k, f"x0[{i}]", f"expected a list of numbers, got {xi!r}")
+            if len(xi) != len(old):
+                _fail(k, f"x0[{i}]", f"subsystem {i} has {len(old)} states, got {len(xi)}")
+            if not all(math.isfinite(v) for v in xi):
+                _fail(k, f"x0[{i}]", f"values must be finite, got {xi}")
+            out.append(xi)
+        x0 = out
+    if "x0_scale" in var:
+        a = var["x0_scale"]
+        if isinstance(a, bool) or not isinstance(a, int | float) or not math.isfinite(a):
+            _fail(k, "x0_scale", f"expected a finite number, got {a!r}")
+        x0 = [tuple(a * v for v in xi) for xi in x0]
+    return x0
+
+
+def variation_gains(base: list[Gains], var: Mapping, k: int) -> list[Gains]:
+    """Controller gains of variation ``k`` (``gains`` overrides on the resolved gains)."""
+    if "gains" not in var:
+        return base
+    over = _per_subsystem(k, "gains", var["gains"], len(base))
+    out = []
+    for i, (g, o) in enumerate(zip(base, over, strict=True), 1):
+        if o is None or o == {}:
+            out.append(g)
+            continue
+        if not isinstance(o, Mapping):
+            _fail(k, f"gains[{i}]", f"expected a dict of gain fields, got {o!r}")
+        known = {f.name for f in fields(g)} - {"adaptive", "n"}
+        bad = sorted(set(o) - known)
+        if bad:
+            _fail(k, f"gains[{i}].{bad[0]}", f"unknown field (known: {', '.join(sorted(known))})")
+        try:
+            out.append(replace(g, **{key: _tuple_if_list(v) for key, v in o.items()}))
+        except GainError as exc:
+            _fail(k, f"gains[{i}].{exc.field}", exc.message)
+    return out
+
+
+def _tuple_if_list(v):
+    return tuple(v) if isinstance(v, list) else v
+
+
+def variation_amplitudes(N: int, var: Mapping, k: int) -> np.ndarray:
+    if "phi_amplitude" not in var:
+        return np.ones(N)
+    vals = _per_subsystem(k, "phi_amplitude", var["phi_amplitude"], N)
+    for i, v in enumerate(vals, 1):
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            _fail(k, f"phi_amplitude[{i}]", f"expected a finite number, got {v!r}")
+    return np.asarray(vals, dtype=float)
+
+
+def check_variation(var, k: int) -> Mapping:
+    if not isinstance(var, Mapping):
+        _fail(k, "variation", f"expected a dict, got {type(var).__name__}")
+    for key in var:
+        if key not in VARIATION_KEYS:
+            _fail(k, str(key), f"unknown variation key (known: {', '.join(VARIATION_KEYS)})")
+    return var
+
+
+def apply_variation(scenario: Scenario, var: Mapping, k: int = 0, controller=None) -> Scenario:
+    """The scenario that variation ``var`` describes (what the reference backend runs)."""
+    check_variation(var, k)
+    gains = variation_gains(resolve_gains(scenario, controller), var, k)
+    x0 = variation_x0(scenario, var, k)
+    subs = tuple(
+        replace(s, model=replace(s.model, x0=xi))
+        for s, xi in zip(scenario.subsystems, x0, strict=False)
+    )
+    out = scenario.replace(subsystems=subs).with_gains(gains)
+    amp = variation_amplitudes(scenario.N, var, k)
+    if np.any(amp != 1.0):
+        exprs = [
+            s.model.sensitivity
+            if a == 1.0
+            else Binary(
+                "+",
+                Num(1.0),
+                Binary("*", Num(float(a)), Binary("-", s.model.sensitivity, Num(1.0))),
+            )
+            for s, a in zip(out.subsystems, amp, strict=False)
+        ]
+        out = out.with_sensitivities(exprs)
+    return out
+
+
+# ----------------------------------------------------------------------------- running
+def simulate_batch(
+    scenario: Scenario | str,
+    variations: Sequence[Mapping[str, Any]],
+    *,
+    controller: str | None = None,
+    backend: str = "compiled",
+    workers: int | None = None,
+    return_trajectories: bool = False,
+    horizon: float | None = None,
+    output_step: float | None = None,
+    method: str | None = None,
+    rtol: float | None = None,
+    atol: float | None = None,
+    max_step: float | None = None,
+    divergence_bound: float | None = None,
+    max_nfev: int | None = None,
+    progress: bool = False,
+) -> list[dict[str, Any]]:
+    """Run every variation of ``scenario``; return one dict of metrics per run, in order.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        The base scenario (or a shipped name / path / ``"ring:N"``).
+    variations : list of dict
+        See the module docstring for the keys (``x0``, ``x0_scale``, ``gains``,
+        ``phi_amplitude``).
+    controller : {"proposed", "nonadaptive", "domination"}, optional
+        Controller override for all runs (as in :func:`simulate`; ``domination`` without ``L``
+        runs the gain rule once, on the base scenario).
+    backend : {"compiled", "reference"}
+    workers : int, optional
+        Threads for the compiled backend (default: all cores Numba sees).
+    return_trajectories : bool
+        Also return each run's :class:`SimulationResult` under ``"result"`` (runs one by one).
+    horizon, output_step, method, rtol, atol, max_step, divergence_bound, max_nfev
+        As in :func:`simulate`.
+    progress : bool
+        Print ``batch: done/total runs`` to stderr between chunks.
+
+    Returns
+    -------
+    list of dict
+        ``{"run", "status", "message", "failure", "stats": {nfev, steps, rejected},
+        "subsystems": [per-subsystem dicts with the keys of SimulationResult.summary()]}``.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    variations = [check_variation(v, k) for k, v in enumerate(variations)]
+    given = dict(
+        horizon=horizon,
+        output_step=output_step,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        max_step=max_step,
+        divergence_bound=divergence_bound,
+        max_nfev=max_nfev,
+    )
+    if backend == "reference" or return_trajectories:
+        return _one_by_one(scenario, variations, controller, backend, given, progress)
+    return _compiled(scenario, variations, controller, workers, given, progress)
+
+
+def _one_by_one(scenario, variations, controller, backend, given, progress) -> list[dict]:
+    base_gains = resolve_gains(scenario, controller)  # gain rule once, then fixed
+    out = []
+    for k, var in enumerate(variations):
+        sc = apply_variation(scenario.with_gains(base_gains), var, k)
+        res = simulate(sc, backend=backend, **given)
+        out.append(
+            {
+                "run": k,
+                "status": res.status,
+                "message": res.message,
+                "failure": res.failure,
+                "stats": {key: res.stats.get(key) for key in ("nfev", "steps")},
+                "subsystems": res.summary(),
+                "result": res,
+            }
+        )
+        if progress:
+            print(f"batch: {k + 1}/{len(variations)} runs", file=sys.stderr)
+    return out
+
+
+def _compiled(scenario, variations, controller, workers, given, progress) -> list[dict]:
+    from .compiled import driver_args, prepare
+
+    T = scenario.horizon if given["horizon"] is None else float(given["horizon"])
+    h = scenario.output_step if given["output_step"] is None else float(given["output_step"])
+    if not T > 0 or not 0 < h <= T:
+        raise ValueError(f"need horizon > 0 and 0 < output_step <= horizon, got {T}, {h}")
+    opts = solver_options(
+        scenario, **{k: v for k, v in given.items() if k not in ("horizon", "output_step")}
+    )
+    args = driver_args(opts)
+    base = resolve_gains(scenario, controller)
+    prep = prepare(scenario.plant, base)
+    N, R = scenario.N, len(variations)
+    kinds = [type(g) for g in base]
+    x0s = np.empty((R, scenario.plant.n_states))
+    CPs = np.empty((R, prep.layout.cp_size))
+    amps = np.empty((R, N))
+    from ._fast.system import gain_array
+
+    for k, var in enumerate(variations):
+        gains = variation_gains(base, var, k)
+        if [type(g) for g in gains] != kinds:
+            _fail(k, "gains", "a variation cannot change the controller type")
+        x0s[k] = np.concatenate([np.asarray(x, float) for x in variation_x0(scenario, var, k)])
+        CPs[k] = gain_array(gains)
+        amps[k] = variation_amplitudes(N, var, k)
+    grid = output_grid(T, h)
+    mod = prep.plant.module
+    S = prep.S
+    import numba
+
+    old_threads = numba.get_num_threads()
+    if workers is not None:
+        if not 1 <= int(workers) <= numba.config.NUMBA_NUM_THREADS:
+            raise ValueError(
+                f"workers must be in 1..{numba.config.NUMBA_NUM_THREADS}, got {workers}"
+            )
+        numba.set_num_threads(int(workers))
+    metrics = np.empty((R, N, 5))
+    info = np.empty((R, 7))
+    start = time.perf_counter()
+    try:
+        for a in range(0, R, CHUNK):
+            b = min(R, a + CHUNK)
+            m, inf = mod.run_batch(
+                S, x0s[a:b], CPs[a:b], amps[a:b], grid, *args, SETTLING_THRESHOLD, ULTIMATE_WINDOW
+            )
+            metrics[a:b], info[a:b] = m, inf
+            if progress:
+                print(f"batch: {b}/{R} runs ({time.perf_counter() - start:.1f} s)", file=sys.stderr)
+    finally:
+        numba.set_num_threads(old_threads)
+    return [_run_dict(k, scenario, base, metrics[k], info[k], opts) for k in range(R)]
+
+
+def _run_dict(k, scenario, gains, metrics, info, opts) -> dict:
+    from .compiled import STATUS_CODES, failure_dict
+
+    code = int(info[0])
+    status = STATUS_CODES[code][0]
+    failure = failure_dict(code, info[1], info[2], info[3], opts)
+    message = STATUS_MESSAGES[status]
+    if failure is not None:
+        idx = failure.pop("index")
+        sub, sig = state_name(scenario, gains, idx) if idx is not None else (None, None)
+        failure = {"subsystem": sub, "signal": sig, **failure}
+        where = f"subsystem {sub}, signal {sig}" if sub is not None else "the integrator"
+        value = f" = {failure['value']:.4g}" if failure.get("value") is not None else ""
+        message = f"{status}: {where}{value} at t = {failure['time']:.6g} s: {failure['cause']}"
+    kinds = [g.kind for g in gains]
+    subs = []
+    for i in range(scenario.N):
+        ub, st, iae, mu, pihat = (float(v) for v in metrics[i])
+        subs.append(
+            {
+                "subsystem": i + 1,
+                "controller": kinds[i],
+                "ultimate_bound": ub,
+                "settling_time": None if math.isnan(st) else st,
+                "iae_x1": iae,
+                "max_abs_u": mu,
+                "final_Pihat": None if isinstance(gains[i], DominationGains) else pihat,
+            }
+        )
+    return {
+        "run": k,
+        "status": status,
+        "message": message,
+        "failure": failure,
+        "stats": {"nfev": int(info[4]), "steps": int(info[5]), "rejected": int(info[6])},
+        "subsystems": subs,
+    }
+
+
+def state_name(scenario: Scenario, gains: list[Gains], index: int) -> tuple[int, str]:
+    """(1-based subsystem, signal name) of closed-loop state entry ``index`` (ClosedLoop layout)."""
+    plant = scenario.plant
+    off = plant.offsets
+    if index < off[-1]:
+        i = int(np.searchsorted(off, index, side="right"))
+        return i, f"x{i}_{index - off[i - 1] + 1}"
+    pos = index - off[-1]
+    for i, g in enumerate(gains, 1):
+        n = g.n
+        if isinstance(g, ProposedGains):
+            names = (
+                [f"xhat{i}_{j}" for j in range(1, n + 1)]
+                + [f"nubar{i}_{j}" for j in range(2, n + 1)]
+                + [f"Pihat{i}"]
+            )
+        else:
+            names = [f"xhat{i}_{j}" for j in range(1, n + 1)]
+        if pos < len(names):
+            return i, names[pos]
+        pos -= len(names)
+    raise IndexError(f"state index {index} out of range")
+
+
+__all__ = ["VARIATION_KEYS", "apply_variation", "simulate_batch"]

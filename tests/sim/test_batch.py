@@ -1,0 +1,112 @@
+"""simulate_batch (sim/batch.py): compiled prange batches against one-by-one reference runs."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from resilient_dsc.errors import InputError
+from resilient_dsc.scenarios import load_scenario
+from resilient_dsc.sim.batch import VARIATION_KEYS, apply_variation, simulate_batch
+
+VARIATIONS = [
+    {},
+    {"x0_scale": 1.3},
+    {"gains": {"rho": 20.0, "alpha": [5.0, 2.0]}},
+    {"phi_amplitude": [0.5, 1.0, 0.8]},
+    {"x0": [[0.1, 0.0], [0.2, 0.0], [-0.3, 0.1]], "gains": [None, {"D": 2.5}, {}]},
+]
+KEYS = ("ultimate_bound", "iae_x1", "max_abs_u", "final_Pihat")
+
+
+@pytest.fixture(scope="module")
+def example2():
+    return load_scenario("example2")
+
+
+@pytest.fixture(scope="module")
+def pair(example2):
+    kw = {"horizon": 6.0}
+    return (
+        simulate_batch(example2, VARIATIONS, **kw),
+        simulate_batch(example2, VARIATIONS, backend="reference", **kw),
+    )
+
+
+def test_compiled_batch_metrics_match_reference_runs(pair):
+    fast, ref = pair
+    assert [r["run"] for r in fast] == list(range(len(VARIATIONS)))
+    for a, b in zip(fast, ref, strict=True):
+        assert a["status"] == b["status"] == "ok"
+        assert a["message"] == b["message"]
+        for sa, sb in zip(a["subsystems"], b["subsystems"], strict=True):
+            assert sa.keys() == sb.keys()
+            assert sa["controller"] == sb["controller"] == "proposed"
+            for key in KEYS:
+                assert sa[key] == pytest.approx(sb[key], rel=1e-6, abs=1e-9), key
+            if sb["settling_time"] is None:
+                assert sa["settling_time"] is None
+            else:
+                assert sa["settling_time"] == pytest.approx(sb["settling_time"], abs=0.011)
+        assert a["stats"]["nfev"] == b["stats"]["nfev"]
+
+
+def test_variations_change_the_runs(pair):
+    fast, _ = pair
+    base = fast[0]["subsystems"][0]["iae_x1"]
+    assert fast[1]["subsystems"][0]["iae_x1"] > base  # larger initial state
+    assert fast[2]["subsystems"][0]["final_Pihat"] != fast[0]["subsystems"][0]["final_Pihat"]
+
+
+def test_apply_variation_builds_the_scenario(example2):
+    sc = apply_variation(example2, {"x0_scale": 2.0, "gains": {"rho": 10.0}, "phi_amplitude": 0.0})
+    assert sc.subsystems[0].model.x0 == (1.4, 0.0)
+    assert all(s.controller.rho == 10.0 for s in sc.subsystems)
+    phi, _ = sc.plant.phi(0.7)
+    assert phi.tolist() == [1.0, 1.0, 1.0]  # amplitude 0: ideal sensors
+
+
+def test_diverging_variation_reports_subsystem_and_signal(example2):
+    out = simulate_batch(example2, [{"x0_scale": 3.0}], horizon=2.0, divergence_bound=5.0)[0]
+    assert out["status"] == "diverged"
+    f = out["failure"]
+    assert f["subsystem"] in (1, 2, 3) and f["signal"]
+    assert abs(f["value"]) > 5.0
+    assert out["message"].startswith(f"diverged: subsystem {f['subsystem']}, signal ")
+    assert all(s["settling_time"] is None for s in out["subsystems"])
+
+
+def test_trajectories_on_request_and_one_worker(example2):
+    out = simulate_batch(example2, [{"x0_scale": 0.5}], horizon=1.0, return_trajectories=True)
+    res = out[0]["result"]
+    assert res.t[-1] == 1.0 and res.ok
+    one = simulate_batch(example2, [{"x0_scale": 0.5}], horizon=1.0, workers=1)[0]
+    assert one["subsystems"][0]["iae_x1"] == pytest.approx(
+        out[0]["subsystems"][0]["iae_x1"], rel=1e-9
+    )
+
+
+@pytest.mark.parametrize(
+    ("variation", "match"),
+    [
+        ({"x0_scal": 1.0}, r"variations\[0\]: x0_scal: unknown variation key"),
+        ({"x0": [[1.0, 0.0]]}, r"variations\[0\]: x0: expected 3 lists"),
+        ({"x0": [[1.0], [0, 0], [0, 0]]}, r"x0\[1\]: subsystem 1 has 2 states"),
+        ({"x0_scale": "big"}, "x0_scale: expected a finite number"),
+        ({"gains": {"b": [1.0, -1.0]}}, r"gains\[1\]\.b: value 2 must be > 0"),
+        ({"gains": {"bogus": 1}}, r"gains\[1\]\.bogus: unknown field"),
+        ({"phi_amplitude": [1.0, 2.0]}, "phi_amplitude: expected one entry per subsystem"),
+    ],
+)
+def test_bad_variations_name_the_field(example2, variation, match):
+    with pytest.raises(InputError, match=match):
+        simulate_batch(example2, [variation], horizon=0.1)
+
+
+def test_variation_keys_documented():
+    import resilient_dsc.sim.batch as batch
+
+    for key in VARIATION_KEYS:
+        assert f"``{key}``" in batch.__doc__
+    assert math.isfinite(len(VARIATION_KEYS))

@@ -1,0 +1,104 @@
+"""pendulum_ring (scenarios/ring.py): physics, sparsity, compiled vs reference."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from resilient_dsc import simulate
+from resilient_dsc.scenarios import load_scenario
+from resilient_dsc.scenarios.ring import L_M, L_P, MASSES, SPRINGS, G, pendulum_ring
+from resilient_dsc.sim._fast import codegen
+
+
+def ring_psi2(x1: np.ndarray, N: int) -> np.ndarray:
+    """psi_{i,2} of the ring written out independently (module docstring formula)."""
+    S = np.sin(x1) * np.cos(x1)
+    c = np.array([SPRINGS[i % 2] * L_P**2 / L_M**2 for i in range(N)])
+    m = np.array([MASSES[i % 3] for i in range(N)])
+    left, right = np.roll(np.arange(N), 1), np.roll(np.arange(N), -1)
+    return G / L_M * np.sin(x1) + c[left] / m * (S[left] - S) + c / m * (S[right] - S)
+
+
+def test_psi_is_the_ring_physics():
+    N = 7
+    sc = pendulum_ring(N, seed=1)
+    assert sc.orders == (2,) * N
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=2 * N)
+    out = sc.plant.psi(0.3, x, np.zeros(N))
+    assert np.allclose(out[0::2], 0.0)
+    assert np.allclose(out[1::2], ring_psi2(x[0::2], N), rtol=1e-13, atol=1e-15)
+
+
+def test_gains_and_bounds_generalise_example2():
+    sc = pendulum_ring(6)
+    g = sc.subsystems[1].controller
+    assert (g.D, g.b, g.alpha, g.kappa, g.delta, g.rho, g.sigma) == (
+        2.0,
+        (2.0, 1.0),
+        (4.0, 1.5),
+        (0.01,),
+        1.0,
+        50.0,
+        1e-5,
+    )
+    c0, c1 = SPRINGS[0] * L_P**2 / L_M**2, SPRINGS[1] * L_P**2 / L_M**2
+    assert g.k == (0.0, pytest.approx(G / L_M + (c0 + c1) / MASSES[1]))
+    assert sc.subsystems[0].model.x0 == (0.7, 0.0)
+
+
+def test_phases_come_from_the_seed():
+    a, b, c = pendulum_ring(5, seed=0), pendulum_ring(5, seed=0), pendulum_ring(5, seed=9)
+    pa, _ = a.plant.phi(1.0)
+    assert np.array_equal(pa, b.plant.phi(1.0)[0])
+    assert not np.allclose(pa, c.plant.phi(1.0)[0])
+    t = np.linspace(0, 20, 2001)
+    lo = min(a.plant.phi(s)[0].min() for s in t)
+    assert lo > 0  # A3: phi_i > 0
+
+
+def test_interconnection_is_sparse_and_one_shape():
+    N = 50
+    sc = pendulum_ring(N)
+    psi = codegen.psi_groups(sc.plant)
+    phi = codegen.phi_groups(sc.plant)
+    assert len(psi) == 2 and len(phi) == 1  # whatever N is
+    coupled = next(g for g in psi if g.n_foreign == 2)
+    assert len(coupled.ints) == N
+    # member i reads exactly its two neighbours' first states
+    offs = sc.plant.offsets
+    for i, row in enumerate(coupled.ints):
+        assert row[3:] == [offs[(i - 1) % N], offs[(i + 1) % N]]
+    tables = codegen.tables(psi)
+    assert tables.it.size < 10 * N  # linear in N: no N x N structure
+
+
+def test_ring_registry_and_errors():
+    sc = load_scenario("ring:4")
+    assert sc.N == 4 and sc.name == "ring4"
+    with pytest.raises(ValueError, match="N must be an integer >= 2"):
+        pendulum_ring(1)
+    with pytest.raises(ValueError, match="phi_amplitude must be in"):
+        pendulum_ring(3, phi_amplitude=0.6)
+
+
+def test_compiled_ring_agrees_with_reference():
+    sc = pendulum_ring(5, seed=3)
+    ref = simulate(sc, horizon=2.0)
+    fast = simulate(sc, horizon=2.0, backend="compiled")
+    assert ref.ok and fast.ok
+    assert max(float(np.max(np.abs(fast[n] - ref[n]))) for n in ref.names) < 1e-6
+
+
+def test_ring_metrics_only_run():
+    from resilient_dsc.sim.batch import simulate_batch
+
+    out = simulate_batch(
+        pendulum_ring(200), [{}], horizon=2.0, method="RK45", rtol=1e-6, atol=1e-9
+    )[0]
+    assert out["status"] == "ok"
+    assert len(out["subsystems"]) == 200
+    assert all(math.isfinite(s["iae_x1"]) for s in out["subsystems"])
