@@ -25,6 +25,7 @@ from matplotlib.figure import Figure
 from .plan import Plan
 
 _MARKERS = {"proposed": "o", "nonadaptive": "s", "domination": "D"}
+_STYLES = {"proposed": "-", "nonadaptive": "--", "domination": ":"}
 _COLOURS = {"proposed": "tab:blue", "nonadaptive": "tab:orange", "domination": "tab:red"}
 
 
@@ -192,9 +193,17 @@ def boundary_figure(bounds: dict[str, list[dict]], plan: Plan, amax: float) -> F
             ]
         )
         beyond = np.array([r["first_failing_amplitude"] is None for r in rows])
-        x = w * (1 + 0.04 * (k - (n - 1) / 2))  # small offsets so markers do not hide
+        x = w * (1 + 0.08 * (k - (n - 1) / 2))  # small offsets so markers do not hide
         colour = _COLOURS.get(controller)
-        ax.plot(x, a, marker=_MARKERS.get(controller, "o"), color=colour, label=controller)
+        ax.plot(
+            x,
+            a,
+            marker=_MARKERS.get(controller, "o"),
+            color=colour,
+            label=controller,
+            ls=_STYLES.get(controller, "-"),
+            lw=2 - 0.4 * k,
+        )
         if beyond.any():
             ax.plot(x[beyond], a[beyond], ls="", marker="^", ms=11, mfc="none", color=colour)
         none = np.isnan(a)
