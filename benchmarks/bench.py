@@ -32,6 +32,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 BASE_METHOD = {"method": "RK45", "rtol": 1e-6, "atol": 1e-9}
+LOOSE = {"method": "RK45", "rtol": 1e-3, "atol": 1e-6}  # solve_ivp's defaults
 
 
 def _baseline():
@@ -85,21 +86,23 @@ def example_row(name: str, repeats: int) -> dict:
     }
 
 
-def batch_row(runs: int, repeats: int) -> dict:
+def batch_row(runs: int, repeats: int, settings: dict | None = None) -> dict:
     from resilient_dsc.sim.batch import simulate_batch
 
+    settings = settings or BASE_METHOD
     variations = [{"x0_scale": float(s)} for s in np.linspace(0.5, 1.5, runs)]
-    simulate_batch("example2", variations[:4], **BASE_METHOD)  # warm-up
+    simulate_batch("example2", variations[:4], **settings)  # warm-up
     rates = []
     for _ in range(repeats):
         start = time.perf_counter()
-        out = simulate_batch("example2", variations, **BASE_METHOD)
+        out = simulate_batch("example2", variations, **settings)
         rates.append(runs / (time.perf_counter() - start))
     ok = sum(r["status"] == "ok" for r in out)
     import numba
 
+    tol = f"{settings['method']} rtol {settings['rtol']:g}, atol {settings['atol']:g}"
     return {
-        "what": f"batch of {runs} Example 2 variations (x0_scale), RK45 rtol 1e-6",
+        "what": f"batch of {runs} Example 2 variations (x0_scale), {tol}",
         "runs_per_s": _spread(rates),
         "ok_runs": ok,
         "threads": numba.get_num_threads(),
@@ -217,6 +220,8 @@ def measure(quick: bool = False, progress=print) -> list[dict]:
         rows.append(example_row(name, repeats))
     progress("bench: batch ...")
     rows.append(batch_row(200 if quick else 1000, 2 if quick else 3))
+    # Monte Carlo metrics at solve_ivp's default tolerances
+    rows.append(batch_row(200 if quick else 1000, 2 if quick else 3, LOOSE))
     progress("bench: ring ...")
     rows.append(ring_row([100, 1000] if quick else [100, 1000, 10000]))
     if not quick:
