@@ -66,7 +66,8 @@ def prepare(spec: SweepSpec, out: Path) -> tuple[Plan, dict, pa.Table | None]:
             "use another --out folder or delete this one"
         )
     if meta is not None:  # resume with what the earlier sessions used
-        backend, why = meta["backend"], "as recorded in sweep.json"
+        # the backend of the first session, so every row of a folder comes from one backend
+        backend, why = meta["backend"], meta.get("backend_reason", "")
         if backend == "compiled":  # refuse now rather than record every run 'failed'
             resolve_backend("compiled", plan)
         L = meta.get("domination_L")
