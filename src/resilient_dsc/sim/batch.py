@@ -246,7 +246,13 @@ def _one_by_one(scenario, variations, controller, backend, given, progress) -> l
 
 
 def _compiled(scenario, variations, controller, workers, given, progress) -> list[dict]:
-    from .compiled import driver_args, prepare
+    try:
+        from .compiled import driver_args, prepare
+    except ImportError as exc:
+        raise InputError(
+            f"backend: 'compiled' needs Numba ({exc}); install it with "
+            "pip install 'resilient-dsc[fast]' or use backend='reference'"
+        ) from None
 
     T = scenario.horizon if given["horizon"] is None else float(given["horizon"])
     h = scenario.output_step if given["output_step"] is None else float(given["output_step"])
