@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-import resilient_dsc.sweep.api as api
 from resilient_dsc.cli import main
+from resilient_dsc.sweep import api
 
 from .helpers import write_spec
 
