@@ -11,6 +11,7 @@ from .control import DominationGains, ProposedGains
 from .design import DesignReport, check
 from .scenarios import Scenario, ScenarioError, list_scenarios, load_scenario
 from .sim import SimulationFailed, SimulationResult, choose_domination_L, simulate
+from .sweep import sweep
 
 __version__ = "0.1.0"
 
@@ -28,4 +29,5 @@ __all__ = [
     "list_scenarios",
     "load_scenario",
     "simulate",
+    "sweep",
 ]

@@ -37,8 +37,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backend", choices=("reference", "compiled"), default="reference",
                    help="reference: SciPy (default); compiled: Numba fast path")
     p.add_argument("--method", choices=tuple(METHODS), help="integrator (default DOP853)")
-    p.add_argument("--rtol", type=positive, help="relative tolerance (default 1e-10)")
-    p.add_argument("--atol", type=positive, help="absolute tolerance (default 1e-12)")
+    p.add_argument("--rtol", type=positive, help="relative tolerance (default 1e-11)")
+    p.add_argument("--atol", type=positive, help="absolute tolerance (default 1e-13)")
     p.add_argument("--max-step", type=positive, help="largest integrator step (s)")
     g = p.add_argument_group("real loop (issue 6; docs/realloop.md)")
     g.add_argument("--sample-period", type=positive,

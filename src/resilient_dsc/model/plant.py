@@ -137,6 +137,32 @@ class Plant:
         exec(code, namespace)  # noqa: S102 - generated from the safe tree, see above
         return {"psi": namespace["psi_all"], "phi": namespace["phi_all"]}
 
+    @property
+    def psi_into(self) -> Callable:
+        """The generated ``psi_into(t, x, u, out)``: every psi_{i,j} into ``out``."""
+        return self._functions["psi"]
+
+    @property
+    def phi_into(self) -> Callable:
+        """The generated ``phi_into(t, phi, dphi)``: phi_i(t) and d phi_i/dt into the buffers."""
+        return self._functions["phi"]
+
+    @cached_property
+    def _chain(self) -> tuple[list[int], list[int]]:
+        off = self.offsets
+        inner = [k for i, n in enumerate(self.orders) for k in range(off[i], off[i] + n - 1)]
+        last = [off[i] + n - 1 for i, n in enumerate(self.orders)]
+        return inner, last
+
+    def rhs_into(self, t: float, x: list, u: list, out: list) -> None:
+        """(1) on Python lists (the scalar hot path): ``out[:n_states] = dx/dt``."""
+        self._functions["psi"](t, x, u, out)
+        inner, last = self._chain
+        for k in inner:
+            out[k] += x[k + 1]
+        for i, k in enumerate(last):
+            out[k] += u[i]
+
     def psi(self, t: float, x: np.ndarray, u: np.ndarray, out: np.ndarray | None = None):
         """All psi_{i,j}(t, xbar_i, x_i, u_i) of (1) in the plant-state layout."""
         out = np.empty(self.n_states) if out is None else out

@@ -43,59 +43,17 @@ class DeviceClosedLoop(ClosedLoop):
         self._health = _health_functions(spec)
         self._umax = [a.u_max for a in spec.actuators]
 
-    def _phi_now(self, t: float, phi: list) -> None:
-        self._plant_fns["phi"](t, phi, self._dphi_l)
+    def sensitivity_into(self, t: float, phi: list) -> None:
+        """The faulted sensitivity ``phi_i = h_i(t) phi0_i(t)``."""
+        super().sensitivity_into(t, phi)
         for i, h in enumerate(self._health):
             if h is not None:
                 phi[i] *= h(t)
 
-    def initial_state(self, t0: float = 0.0) -> np.ndarray:
-        """``X(0)`` with each controller initialised from its faulted ``y_i(0)`` (SPEC §3)."""
-        X = np.zeros(self.n_states)
-        X[: self.plant.n_states] = self.plant.x0
-        y = self.measurements(t0, X)
-        for i, c in enumerate(self.controllers):
-            X[self._slices[i]] = c.init(float(y[i]))
-        return X
-
-    def measurements(self, t: float, X: np.ndarray) -> np.ndarray:
-        phi = [0.0] * self.plant.N
-        self._phi_now(t, phi)
-        self._phi[:] = phi
-        return self._phi * X[self._x1]
-
-    def rhs(self, t: float, X: np.ndarray) -> np.ndarray:
-        """dX/dt with ``sat(u)`` into the plant (same list-based hot path as the parent)."""
-        Xl = X.tolist()
-        dX = [0.0] * self.n_states
-        phi = self._phi_l
-        self._phi_now(t, phi)
-        u = self._u_l
-        x1 = self._x1_l
-        for i, c in enumerate(self.controllers):
-            a, b = self._bounds[i]
-            ds = [0.0] * (b - a)
-            v = c.rhs(t, phi[i] * Xl[x1[i]], Xl[a:b], ds)
-            m = self._umax[i]
-            u[i] = m if v > m else (-m if v < -m else v)
-            dX[a:b] = ds
-        self._plant_fns["psi"](t, Xl, u, dX)
-        for k in self._chain_l:
-            dX[k] += Xl[k + 1]
-        for i, k in enumerate(self._last_l):
-            dX[k] += u[i]
-        return np.array(dX)
-
-    def outputs(self, t: float, X: np.ndarray):
-        """``(sat(u), y, phi)`` at one instant."""
-        y = self.measurements(t, X).copy()
-        phi = self._phi.copy()
-        u = np.empty(self.plant.N)
-        scratch = np.empty(self.n_states)
-        for i, c in enumerate(self.controllers):
-            sl = self._slices[i]
-            u[i] = self.spec.actuators[i].apply(c.rhs(t, y[i], X[sl], scratch[sl]))
-        return u, y, phi
+    def actuate(self, i: int, u: float) -> float:
+        """``sat(u_i)``: the commanded input clipped to ``[-u_max_i, u_max_i]``."""
+        m = self._umax[i]
+        return m if u > m else (-m if u < -m else u)
 
 
 class SampledTrajectory(RawTrajectory):
@@ -132,25 +90,16 @@ def integrate_sampled(
     ctrls = [SampledController(c, Ts) for c in loop.controllers]
     noises = [s.noise.sequence(K, Ts) if s.noise is not None else np.zeros(K) for s in spec.sensors]
     health = _health_functions(spec)
-    fns = plant._functions
-    psi_fn, phi_fn = fns["psi"], fns["phi"]
-    off = plant.offsets
-    x1 = [off[i] for i in range(N)]
-    chain = [k for i, n in enumerate(plant.orders) for k in range(off[i], off[i] + n - 1)]
-    last = [off[i] + n - 1 for i, n in enumerate(plant.orders)]
+    phi_fn = plant.phi_into
+    x1 = list(plant.offsets[:-1])
     u_held = [0.0] * N
     nfev = 0
 
     def fun(t, x):
         nonlocal nfev
         nfev += 1
-        xl = x.tolist()
         dx = [0.0] * nx
-        psi_fn(t, xl, u_held, dx)
-        for k in chain:
-            dx[k] += xl[k + 1]
-        for i, k in enumerate(last):
-            dx[k] += u_held[i]
+        plant.rhs_into(t, x.tolist(), u_held, dx)  # (1) with the held input
         return np.array(dx)
 
     phi_buf, dphi_buf = [0.0] * N, [0.0] * N

@@ -126,15 +126,7 @@ def simulate_realloop(
 
 def _commanded(loop: DeviceClosedLoop, t: np.ndarray, X: np.ndarray) -> np.ndarray:
     """Commanded (unsaturated) inputs on the output grid of a continuous device run."""
-    N = loop.plant.N
-    out = np.empty((t.size, N))
-    scratch = np.empty(loop.n_states)
-    for r in range(t.size):
-        y = loop.measurements(float(t[r]), X[r])
-        for i, c in enumerate(loop.controllers):
-            sl = loop._slices[i]
-            out[r, i] = c.rhs(float(t[r]), y[i], X[r, sl], scratch[sl])
-    return out
+    return np.array([loop.commanded(float(t[r]), X[r]) for r in range(t.size)])
 
 
 def _sampled_result(scenario: Scenario, loop, raw, info: dict) -> SimulationResult:

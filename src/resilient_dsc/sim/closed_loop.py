@@ -29,26 +29,27 @@ class ClosedLoop:
         self.ctrl_offsets = tuple(int(v) for v in nx + np.concatenate([[0], np.cumsum(sizes)]))
         self.n_states = self.ctrl_offsets[-1]
         self._x1 = np.asarray(plant.offsets[:-1])
-        self._u = np.zeros(plant.N)
-        self._psi = np.zeros(nx)
-        self._phi = np.zeros(plant.N)
-        self._dphi = np.zeros(plant.N)
+        self._x1_l = self._x1.tolist()
         self._slices = [
             slice(self.ctrl_offsets[i], self.ctrl_offsets[i + 1]) for i in range(plant.N)
         ]
-        self._plant_fns = plant._functions  # generated once per plant
-        off = plant.offsets
-        chain = [k for i, n in enumerate(plant.orders) for k in range(off[i], off[i] + n - 1)]
-        self._chain = np.asarray(chain, dtype=int)
-        self._last = np.asarray([off[i] + n - 1 for i, n in enumerate(plant.orders)], dtype=int)
-        # list views for the scalar hot path of rhs()
-        self._chain_l = chain
-        self._last_l = self._last.tolist()
-        self._x1_l = self._x1.tolist()
-        self._u_l = [0.0] * plant.N
+        self._bounds = [(self.ctrl_offsets[i], self.ctrl_offsets[i + 1]) for i in range(plant.N)]
         self._phi_l = [0.0] * plant.N
         self._dphi_l = [0.0] * plant.N
-        self._bounds = [(self.ctrl_offsets[i], self.ctrl_offsets[i + 1]) for i in range(plant.N)]
+
+    # ------------------------------------------------------------------ hooks
+    # A loop with real devices (resilient_dsc.realloop) overrides these two; nothing else.
+    def sensitivity_into(self, t: float, phi: list) -> None:
+        """phi_i(t) into ``phi`` (override to model sensor faults)."""
+        self.plant.phi_into(t, phi, self._dphi_l)
+
+    def actuate(self, i: int, u: float) -> float:
+        """The input subsystem i's plant receives for the commanded ``u`` (identity here)."""
+        return u
+
+    def controller_slice(self, i: int) -> slice:
+        """Where controller ``i`` (0-based) keeps its state in ``X``."""
+        return self._slices[i]
 
     def state_names(self) -> list[str]:
         names = self.plant.state_names()
@@ -66,17 +67,17 @@ class ClosedLoop:
     def initial_state(self, t0: float = 0.0) -> np.ndarray:
         """``X(0)``: plant x0 and each controller initialised from its own y_i(0) (SPEC §3)."""
         X = np.zeros(self.n_states)
-        x0 = self.plant.x0
-        X[: self.plant.n_states] = x0
-        phi, _ = self.plant.phi(t0)
+        X[: self.plant.n_states] = self.plant.x0
+        y = self.measurements(t0, X)
         for i, c in enumerate(self.controllers):
-            X[self._slices[i]] = c.init(phi[i] * x0[self._x1[i]])
+            X[self._slices[i]] = c.init(float(y[i]))
         return X
 
     def measurements(self, t: float, X: np.ndarray) -> np.ndarray:
         """``y_i = phi_i(t) x_{i,1}`` for every subsystem (1)."""
-        self._plant_fns["phi"](t, self._phi, self._dphi)
-        return self._phi * X[self._x1]
+        phi = [0.0] * self.plant.N
+        self.sensitivity_into(t, phi)
+        return np.asarray(phi) * X[self._x1]
 
     def rhs(self, t: float, X: np.ndarray) -> np.ndarray:
         """dX/dt of the closed loop.
@@ -87,29 +88,34 @@ class ClosedLoop:
         """
         Xl = X.tolist()
         dX = [0.0] * self.n_states
-        phi, dphi = self._phi_l, self._dphi_l
-        self._plant_fns["phi"](t, phi, dphi)
-        u = self._u_l
+        phi = self._phi_l
+        self.sensitivity_into(t, phi)
+        u = [0.0] * self.plant.N
         x1 = self._x1_l
         for i, c in enumerate(self.controllers):
             a, b = self._bounds[i]
             ds = [0.0] * (b - a)
-            u[i] = c.rhs(t, phi[i] * Xl[x1[i]], Xl[a:b], ds)
+            u[i] = self.actuate(i, c.rhs(t, phi[i] * Xl[x1[i]], Xl[a:b], ds))
             dX[a:b] = ds
-        self._plant_fns["psi"](t, Xl, u, dX)  # writes psi_{i,j} into dX[:nx]
-        for k in self._chain_l:
-            dX[k] += Xl[k + 1]
-        for i, k in enumerate(self._last_l):
-            dX[k] += u[i]
+        self.plant.rhs_into(t, Xl, u, dX)  # (1): writes dx/dt into dX[:nx]
         return np.array(dX)
 
-    def outputs(self, t: float, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(u, y, phi)`` at one instant (for recording; does not change any state)."""
-        y = self.measurements(t, X).copy()
-        phi = self._phi.copy()
+    def commanded(self, t: float, X: np.ndarray) -> np.ndarray:
+        """The controllers' commanded ``u_i`` at one instant (does not change any state)."""
+        y = self.measurements(t, X)
         u = np.empty(self.plant.N)
         scratch = np.empty(self.n_states)
         for i, c in enumerate(self.controllers):
             sl = self._slices[i]
-            u[i] = c.rhs(t, y[i], X[sl], scratch[sl])
+            u[i] = c.rhs(t, float(y[i]), X[sl], scratch[sl])
+        return u
+
+    def outputs(self, t: float, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(u, y, phi)`` at one instant, ``u`` as applied to the plant (for recording)."""
+        phi = [0.0] * self.plant.N
+        self.sensitivity_into(t, phi)
+        phi = np.asarray(phi)
+        y = phi * X[self._x1]
+        ucmd = self.commanded(t, X)
+        u = np.array([self.actuate(i, float(v)) for i, v in enumerate(ucmd)])
         return u, y, phi
