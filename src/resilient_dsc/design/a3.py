@@ -39,10 +39,13 @@ class A3Bounds:
     t_phi_max: float
     dphi_max: float  #: max |d phi_i / dt|
     t_dphi_max: float
+    #: A3 bounds of the faulted sensitivity h_i(t) phi_i(t) when the scenario has a sensor
+    #: fault (``realloop.fault_bounds``): type, phi_lo, phi_hi, dphi_hi, a3_holds
+    fault: dict | None = None
 
     @property
     def holds(self) -> bool:
-        return self.phi_min > TOUCH_TOL
+        return self.phi_min > TOUCH_TOL and (self.fault is None or bool(self.fault["a3_holds"]))
 
     def to_dict(self) -> dict:
         return {
@@ -52,6 +55,7 @@ class A3Bounds:
             "t_phi_max": self.t_phi_max,
             "dphi_max": self.dphi_max,
             "t_dphi_max": self.t_dphi_max,
+            "a3_fault": self.fault,
             "a3_holds": self.holds,
         }
 

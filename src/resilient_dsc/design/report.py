@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -266,10 +266,12 @@ def check(
             )
         full_box.update(_check_box(box, src))
         how += "; entries overridden by the caller"
+    faults = _faults(scenario)
     reports = []
     for i, spec in enumerate(scenario.subsystems, 1):
         say(f"subsystem {i}: A3 on [0, {scenario.horizon:g}] s, A2 for {spec.model.n} psi ...")
         a3 = sensitivity_bounds(spec.model.sensitivity, i, scenario.horizon, source=src)
+        a3 = _with_fault(a3, faults[i - 1], scenario.horizon)
         g = spec.controller
         k_given = g.k if isinstance(g, ProposedGains) else (None,) * spec.model.n
         a2 = tuple(
@@ -313,6 +315,30 @@ def check(
         seed=int(seed),
         notes=tuple(notes),
     )
+
+
+def _faults(scenario) -> list:
+    """The sensor fault of each subsystem (issue 6 ``[subsystems.fault]``), None where absent."""
+    from ..realloop.options import realloop_spec
+
+    return list(realloop_spec(scenario).faults)
+
+
+def _with_fault(a3: A3Bounds, fault, horizon: float) -> A3Bounds:
+    """Add the A3 bounds of the faulted sensitivity ``h_i(t) phi_i(t)`` (product rule)."""
+    if fault is None:
+        return a3
+    from ..realloop.faults import fault_bounds
+
+    b = fault_bounds(fault, horizon, base=(a3.phi_min, a3.phi_max, a3.dphi_max))
+    info = {
+        "type": type(fault).__name__,
+        "phi_lo": b.phi_lo,
+        "phi_hi": b.phi_hi,
+        "dphi_hi": b.dphi_hi,
+        "a3_holds": bool(b.a3_holds),
+    }
+    return replace(a3, fault=info)
 
 
 def _theory(i: int, g: ProposedGains, N: int, a2, a3) -> SubsystemReport:

@@ -110,6 +110,13 @@ def format_report(report: DesignReport, *, colour: bool = False) -> str:
             f"(min at t = {a.t_phi_min:.4g} s, max at t = {a.t_phi_max:.4g} s), "
             f"max |dphi_{i}/dt| = {a.dphi_max:.6g} at t = {a.t_dphi_max:.4g} s"
         )
+        if a.fault is not None:
+            f = a.fault
+            lines.append(
+                f"        with its {f['type']}: phi_{i} in [{f['phi_lo']:.6g}, {f['phi_hi']:.6g}], "
+                f"max |dphi_{i}/dt| <= {f['dphi_hi']:.6g}"
+                + ("" if f["a3_holds"] else "  (A3 violated: phi reaches 0 or jumps)")
+            )
     lines.append("")
     lines.append(
         "all evaluable conditions, A2 and A3 hold"
