@@ -62,3 +62,11 @@ def test_ideal_jump_violates_a3_and_the_json_stays_valid(tmp_path, capsys):
 
 def _refuse(name: str):
     raise AssertionError(f"non-standard JSON constant {name}")
+
+
+def test_suggest_refuses_to_drop_real_loop_keys(tmp_path, capsys):
+    path = scenario(tmp_path, "width = 0.1\n")
+    out = tmp_path / "suggested.toml"
+    code = cli(["check", str(path), "--u-max", "20", "--samples", "256", "--suggest", str(out)])
+    assert code == 2 and not out.exists()
+    assert "real-loop keys" in capsys.readouterr().err

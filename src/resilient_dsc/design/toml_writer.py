@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 
 from ..control.gains import DominationGains, ProposedGains
+from ..errors import InputError
 from ..scenarios import Scenario
 from ..scenarios.expr import Binary, Call, Expr, Num, Unary, Var
 
@@ -116,8 +117,16 @@ def _text(text: str, tree: Expr) -> str:
 def scenario_to_toml(scenario: Scenario, header: str = "") -> str:
     """The scenario as TOML text that :func:`resilient_dsc.load_scenario` reads back equal.
 
-    ``header`` is written as ``#`` comment lines at the top.
+    ``header`` is written as ``#`` comment lines at the top. Scenarios with real-loop keys
+    (``sample_period``, ``sensor``, ``actuator``, ``fault``; issue 6) are refused rather than
+    written without them.
     """
+    if dict(scenario.options).get("realloop") is not None:
+        raise InputError(
+            f"{scenario.source}: sample_period/sensor/actuator/fault: writing real-loop keys is "
+            "not supported; remove them from the scenario before --suggest and add them back "
+            "to the suggested file"
+        )
     lines = [f"# {h}" if h else "#" for h in header.splitlines()]
     top = [
         ("name", scenario.name),
