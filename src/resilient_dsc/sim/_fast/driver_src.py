@@ -135,9 +135,12 @@ def _first_bad(v):
 
 @_jit
 def _sample(t, y, S, row, T, Xs, U, store_idx, u, phi, scratch):
-    """Record one output row: time, the stored states and u_i (as ClosedLoop.outputs)."""
-    _phi(t, S, phi)
-    _controllers(y, scratch, S, u, phi)
+    """Record one output row: time, the stored states and u_i (as ClosedLoop.outputs).
+
+    Goes through :func:`_rhs_call` (u_i is a by-product) rather than another inlined copy of
+    the controllers: one copy less to compile, a negligible psi evaluation per grid point.
+    """
+    _rhs_call(t, y, scratch, S, u, phi)
     T[row] = t
     for m in range(store_idx.size):
         Xs[row, m] = y[store_idx[m]]
