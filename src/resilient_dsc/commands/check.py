@@ -9,6 +9,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..scenarios import load_scenario
+from ._args import positive, positive_int
 
 NAME = "check"
 HELP = (
@@ -16,16 +17,6 @@ HELP = (
     "(--suggest writes gains that meet the conditions)"
 )
 ORDER = 20
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
-    return v
 
 
 def _u_max(text: str) -> list[float]:
@@ -53,16 +44,6 @@ def _box_entry(text: str) -> tuple[str, tuple[float, float]]:
         ) from None
 
 
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return v
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="shipped name (see 'resilient-dsc list') or a .toml path")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
@@ -74,20 +55,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--margin",
-        type=_positive,
+        type=positive,
         default=1.0,
         help="margin D* = alpha* = kappa* used by --suggest (default 1)",
     )
     p.add_argument(
         "--samples",
-        type=_positive_int,
+        type=positive_int,
         default=4096,
         help="Sobol samples per psi_i,m for the A2 estimate (default 4096)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of the Sobol sequence (default 0)")
     p.add_argument(
         "--starts",
-        type=_positive_int,
+        type=positive_int,
         default=8,
         help="local maximisations per psi_i,m from the worst samples (default 8)",
     )

@@ -5,19 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._args import positive
+
 NAME = "export-c"
 HELP = "write a dependency-free C99 controller_i.c/.h (sampled-data law of subsystem i)"
 ORDER = 60
-
-
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not v > 0 or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
-    return v
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -26,7 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", type=Path, default=Path("."), help="output folder (default .)")
     p.add_argument(
         "--sample-period",
-        type=_positive,
+        type=positive,
         help="Ts baked into the code (s); default: the scenario's, else 0.001",
     )
     p.add_argument(

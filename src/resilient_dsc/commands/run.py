@@ -10,45 +10,50 @@ from ..report import summary_table
 from ..scenarios import load_scenario
 from ..sim import simulate
 from ..sim.reference import METHODS
+from ._args import positive
 
 NAME = "run"
 HELP = "simulate a scenario (shipped name or .toml path); write trajectory.csv, summary.json"
 ORDER = 10
 
 
-def positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return v
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", help="shipped name (see 'resilient-dsc list') or a .toml path")
-    p.add_argument("--controller", choices=("proposed", "domination", "nonadaptive"),
-                   help="override every subsystem's controller type")
+    p.add_argument(
+        "--controller",
+        choices=("proposed", "domination", "nonadaptive"),
+        help="override every subsystem's controller type",
+    )
     p.add_argument("--horizon", type=positive, help="simulated time T (s)")
     p.add_argument("--output-step", type=positive, help="output grid step (s)")
     p.add_argument("--out", type=Path, help="output folder (default out/run-SCENARIO)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.add_argument("--backend", choices=("reference", "compiled"), default="reference",
-                   help="reference: SciPy (default); compiled: Numba fast path")
+    p.add_argument(
+        "--backend",
+        choices=("reference", "compiled"),
+        default="reference",
+        help="reference: SciPy (default); compiled: Numba fast path",
+    )
     p.add_argument("--method", choices=tuple(METHODS), help="integrator (default DOP853)")
     p.add_argument("--rtol", type=positive, help="relative tolerance (default 1e-11)")
     p.add_argument("--atol", type=positive, help="absolute tolerance (default 1e-13)")
     p.add_argument("--max-step", type=positive, help="largest integrator step (s)")
     g = p.add_argument_group("real loop (issue 6; docs/realloop.md)")
-    g.add_argument("--sample-period", type=positive,
-                   help="run every controller sampled at this period (s) with ZOH on u")
+    g.add_argument(
+        "--sample-period",
+        type=positive,
+        help="run every controller sampled at this period (s) with ZOH on u",
+    )
     g.add_argument("--u-max", type=positive, help="actuator saturation |u_i| <= U_MAX")
     g.add_argument("--quantum", type=positive, help="quantise y_i to multiples of this step")
     g.add_argument("--noise-std", type=float, help="measurement noise std (needs --sample-period)")
     g.add_argument("--noise-seed", type=int, default=0, help="noise seed (subsystem i: seed+i-1)")
-    g.add_argument("--noise-kind", choices=("white", "colored"), default="white",
-                   help="white, or first-order colored with --noise-tau")
+    g.add_argument(
+        "--noise-kind",
+        choices=("white", "colored"),
+        default="white",
+        help="white, or first-order colored with --noise-tau",
+    )
     g.add_argument("--noise-tau", type=positive, help="time constant of colored noise (s)")
 
 
@@ -96,8 +101,10 @@ def main(args: argparse.Namespace) -> int:
         plot_run(result, out)
     print(summary_table([result]))
     s = result.stats
-    print(f"{s['method']} rtol={s['rtol']:g} atol={s['atol']:g}: {s['steps']} steps, "
-          f"{s['nfev']} RHS calls, {s['wall_s']:.2f} s; wrote {out}/")
+    print(
+        f"{s['method']} rtol={s['rtol']:g} atol={s['atol']:g}: {s['steps']} steps, "
+        f"{s['nfev']} RHS calls, {s['wall_s']:.2f} s; wrote {out}/"
+    )
     if "realloop" in result.info:
         print(f"real loop: {result.info['realloop']}")
     result.raise_for_status()

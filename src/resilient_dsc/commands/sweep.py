@@ -7,19 +7,11 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from ._args import positive_int
+
 NAME = "sweep"
 HELP = "run a sweep spec (TOML) on a local Dask cluster or a scheduler; resumable"
 ORDER = 40
-
-
-def positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
-    return v
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
