@@ -144,7 +144,7 @@ def integrate_compiled(loop: ClosedLoop, t_grid: np.ndarray, opts: ReferenceOpti
     fresh = not prep.plant.module.run_one.signatures
     start = time.perf_counter()
     T, Xs, _U, rows, code, fidx, ftime, fval, nfev, steps, rej, _y = prep.plant.module.run_one(
-        prep.S, prep.x0, t_grid, store, *args
+        prep.S, prep.x0, t_grid, store, *args, False
     )
     wall = time.perf_counter() - start
     status = STATUS_CODES[int(code)][0]

@@ -134,22 +134,23 @@ def _first_bad(v):
 
 
 @_jit
-def _sample(t, y, S, row, T, Xs, U, store_idx, u, phi, scratch):
+def _sample(t, y, S, row, T, Xs, U, store_idx, u, phi, scratch, want_u):
     """Record one output row: time, the stored states and u_i (as ClosedLoop.outputs).
 
     Goes through :func:`_rhs_call` (u_i is a by-product) rather than another inlined copy of
     the controllers: one copy less to compile, a negligible psi evaluation per grid point.
     """
-    _rhs_call(t, y, scratch, S, u, phi)
     T[row] = t
     for m in range(store_idx.size):
         Xs[row, m] = y[store_idx[m]]
-    for i in range(u.size):
-        U[row, i] = u[i]
+    if want_u:  # only the batch metrics need u_i; simulate() recomputes it in Python
+        _rhs_call(t, y, scratch, S, u, phi)
+        for i in range(u.size):
+            U[row, i] = u[i]
 
 
 @_jit
-def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab):
+def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, want_u):
     """Integrate the closed loop from ``X0`` over ``t_grid``; see the module docstring.
 
     ``tab = (dop, A, B, C, E, E3, E5, P, D, AX, CX, n_stages, error_order)``.
@@ -168,7 +169,7 @@ def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, 
     G = t_grid.size
     T = np.empty(G + 1)
     Xs = np.empty((G + 1, store_idx.size))
-    U = np.empty((G + 1, N))
+    U = np.zeros((G + 1 if want_u else 1, N))
     y = X0.copy()
     ynew = np.empty(n)
     ytmp = np.empty(n)
@@ -183,7 +184,7 @@ def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, 
     ftime = math.nan
     fval = math.nan
     exponent = -1.0 / (err_order + 1.0)
-    _sample(t, y, S, 0, T, Xs, U, store_idx, u, phi, scratch)
+    _sample(t, y, S, 0, T, Xs, U, store_idx, u, phi, scratch, want_u)
     filled = 1
     if t_end > t:
         _rhs_call(t, y, f, S, u, phi)
@@ -367,7 +368,7 @@ def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, 
                             p *= x
                             v += Q[m, q] * p
                         ytmp[q] = h * v + y[q]
-                _sample(t_grid[g], ytmp, S, g, T, Xs, U, store_idx, u, phi, scratch)
+                _sample(t_grid[g], ytmp, S, g, T, Xs, U, store_idx, u, phi, scratch, want_u)
             filled = hi
         kmax = -1
         big = -1.0
@@ -391,17 +392,17 @@ def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, 
             break
     rows = filled
     if status != ST_OK and t > T[filled - 1]:  # keep the failure state as the last row
-        _sample(t, y, S, filled, T, Xs, U, store_idx, u, phi, scratch)
+        _sample(t, y, S, filled, T, Xs, U, store_idx, u, phi, scratch, want_u)
         rows = filled + 1
     return T, Xs, U, rows, status, fidx, ftime, fval, nfev, steps, rejected_steps, y
 
 
 @_jit
-def run_one(S, x0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab):
+def run_one(S, x0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, want_u):
     """One run from the plant initial state ``x0`` (controllers initialised inside)."""
     X0 = np.empty(S[6][S[6].shape[0] - 1, 3])
     _initial_state(t_grid[0], x0, S, X0)
-    return _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab)
+    return _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, want_u)
 
 
 @_jit
@@ -459,7 +460,7 @@ def run_batch(S, x0s, CPs, amps, t_grid, rtol, atol, max_step, bound, max_nfev, 
     for r in prange(R):
         Sr = (S[0], S[1], S[2], S[3], S[4], S[5], si, CPs[r], amps[r])
         T, Xs, U, rows, status, fidx, ftime, fval, nfev, steps, rej, y_last = run_one(
-            Sr, x0s[r], t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab
+            Sr, x0s[r], t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, True
         )
         _metrics(T, Xs, U, rows, status == ST_OK, y_last, si, band, window, metrics[r])
         info[r, 0] = status
