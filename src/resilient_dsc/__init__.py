@@ -10,7 +10,9 @@ Public API::
 from .control import DominationGains, ProposedGains
 from .design import DesignReport, check
 from .scenarios import Scenario, ScenarioError, list_scenarios, load_scenario
+from .scenarios.ring import pendulum_ring
 from .sim import SimulationFailed, SimulationResult, choose_domination_L, simulate
+from .sim.batch import simulate_batch
 from .sweep import sweep
 
 __version__ = "0.1.0"
@@ -28,6 +30,8 @@ __all__ = [
     "choose_domination_L",
     "list_scenarios",
     "load_scenario",
+    "pendulum_ring",
     "simulate",
+    "simulate_batch",
     "sweep",
 ]

@@ -132,3 +132,16 @@ def test_scenario_solver_table_sets_defaults():
     assert r.stats["rtol"] == 1e-8 and r.stats["atol"] == 1e-10
     r = simulate(s, horizon=1e-4, output_step=1e-4, rtol=1e-9)
     assert r.stats["rtol"] == 1e-9 and r.stats["atol"] == 1e-10
+
+
+def test_math_error_in_psi_names_the_signal(tmp_path):
+    """log(0) at t = 0 (a math domain error, not a NaN) ends the run with the signal named."""
+    path = tmp_path / "nan.toml"
+    path.write_text(
+        'name = "nan"\nhorizon = 1.0\n[[subsystems]]\nx0 = [0.0, 0.0]\nsensitivity = "1"\n'
+        'psi = ["0", "log(x1_1)"]\n[subsystems.controller]\ntype = "domination"\nL = 2.0\n'
+    )
+    r = simulate(path)
+    assert r.status == "nonfinite"
+    assert r.failure["subsystem"] == 1 and r.failure["signal"] == "x1_2"
+    assert "math domain error" in r.message and r.t.size == 1

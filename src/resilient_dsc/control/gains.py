@@ -23,7 +23,7 @@ def hurwitz_roots(b) -> np.ndarray:
 
 
 def require_hurwitz(b, name: str = "b") -> None:
-    """Raise :class:`GainError` unless every root of the polynomial of ``b`` has Re < 0 (SPEC §2)."""
+    """Raise :class:`GainError` unless every root of the polynomial of ``b`` has Re < 0 (§2)."""
     roots = hurwitz_roots(b)
     bad = [r for r in roots if r.real >= 0]
     if bad:

@@ -29,12 +29,13 @@ def tanh2_over_z(z: float, delta: float) -> float:
     by zero nor a branch jump: at ``z = 0`` the value is 0, the limit of (35).
     """
     w = z / delta
+    th = math.tanh(w)
     if abs(w) < SMALL_W:
         w2 = w * w
         ratio = 1.0 - w2 / 3.0 + 2.0 * w2 * w2 / 15.0
     else:
-        ratio = math.tanh(w) / w
-    return math.tanh(w) * ratio / delta
+        ratio = th / w
+    return th * ratio / delta
 
 
 def H_term(n: int, D: float, kbar, xh) -> float:

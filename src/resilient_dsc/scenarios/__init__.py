@@ -11,6 +11,7 @@ import importlib
 _EXPORTS = {
     "ExpressionError": "expr",
     "parse": "expr",
+    "pendulum_ring": "ring",
     "SHIPPED": "registry",
     "list_scenarios": "registry",
     "load_scenario": "registry",

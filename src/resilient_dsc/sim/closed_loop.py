@@ -100,6 +100,39 @@ class ClosedLoop:
         self.plant.rhs_into(t, Xl, u, dX)  # (1): writes dx/dt into dX[:nx]
         return np.array(dX)
 
+    def locate_error(self, t: float, X: np.ndarray) -> int | None:
+        """Index of the first state whose derivative cannot be evaluated (diagnostics only).
+
+        Controllers first (their state entries), then each psi_{i,j} through the expression
+        interpreter, so a math error (``log(0)``, division by zero) is pinned to one signal.
+        """
+        from ..scenarios.expr import evaluate
+
+        y = self.measurements(t, X)
+        u = np.zeros(self.plant.N)
+        scratch = np.empty(self.n_states)
+        for i, c in enumerate(self.controllers):
+            sl = self._slices[i]
+            try:
+                u[i] = c.rhs(t, float(y[i]), X[sl], scratch[sl])
+            except (ArithmeticError, ValueError):
+                return sl.start
+            if not (np.isfinite(u[i]) and np.isfinite(scratch[sl]).all()):
+                return sl.start
+        off = self.plant.offsets
+        for i, sub in enumerate(self.plant.subsystems):
+            env = {"t": t, f"u{i + 1}": u[i]}
+            env.update({f"x{l + 1}_1": X[off[l]] for l in range(self.plant.N)})
+            env.update({f"x{i + 1}_{j + 1}": X[off[i] + j] for j in range(sub.n)})
+            for j, e in enumerate(sub.psi):
+                try:
+                    v = evaluate(e, env)
+                except (ArithmeticError, ValueError):
+                    return off[i] + j
+                if not np.isfinite(v):
+                    return off[i] + j
+        return None
+
     def commanded(self, t: float, X: np.ndarray) -> np.ndarray:
         """The controllers' commanded ``u_i`` at one instant (does not change any state)."""
         y = self.measurements(t, X)

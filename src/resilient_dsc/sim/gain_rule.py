@@ -2,11 +2,11 @@
 
 The paper does not print the gains of ref. [27]. Rule: **L is the smallest value on
 :data:`L_GRID` for which the nominal loop (phi_i = 1, every subsystem under the domination
-controller with that common L) reaches the horizon (state within 1e3, at most 3e5 right-hand-side calls
-at rtol 1e-7) and ends with max |x_{i,1}| <= 0.02 over the last 5 s for every i.** It is the fairest reading of [27]:
-the design it would give for ideal sensors, with no extra margin, then run against the
-corrupted outputs. The chosen L is stored in ``SimulationResult.info["domination_L"]``
-and printed with every result.
+controller with that common L) reaches the horizon (state within 1e3, at most 3e5
+right-hand-side calls at rtol 1e-7) and ends with max |x_{i,1}| <= 0.02 over the last 5 s for
+every i.** It is the fairest reading of [27]: the design it would give for ideal sensors,
+with no extra margin, then run against the corrupted outputs. The chosen L is stored in
+``SimulationResult.info["domination_L"]`` and printed with every result.
 """
 
 from __future__ import annotations

@@ -9,6 +9,7 @@ naming subsystem, signal and time, and the partial trajectory kept up to the fai
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -53,8 +54,12 @@ class ReferenceOptions:
 
 
 class _NonFinite(Exception):
-    def __init__(self, t: float, index: int, value: float):
+    def __init__(self, t: float, index: int | None, value: float, cause: str | None = None):
         self.t, self.index, self.value = t, index, value
+        self.cause = cause or "the derivative became NaN or infinite"
+
+    def failure(self) -> dict:
+        return {"index": self.index, "time": self.t, "value": self.value, "cause": self.cause}
 
 
 @dataclass
@@ -68,19 +73,29 @@ class RawTrajectory:
     stats: dict
 
 
-def integrate_reference(rhs, X0: np.ndarray, t_grid: np.ndarray, opts: ReferenceOptions):
+def integrate_reference(
+    rhs, X0: np.ndarray, t_grid: np.ndarray, opts: ReferenceOptions, locate=None
+):
     """Integrate ``dX/dt = rhs(t, X)`` from ``t_grid[0]`` and sample on ``t_grid``.
 
     Returns a :class:`RawTrajectory`; on divergence or failure its arrays stop at the last
     good time (the failure state appended as the last row), ``failure`` holds
-    ``{"index", "time", "value", "cause"}``.
+    ``{"index", "time", "value", "cause"}``. A math error raised while evaluating ``rhs``
+    (``log(0)``, ``sqrt(-1)``, division by zero, overflow) ends the run as ``"nonfinite"``;
+    ``locate(t, X)``, if given, names the state entry whose derivative failed.
     """
     nfev = 0
 
     def fun(t, X):
         nonlocal nfev
         nfev += 1
-        dX = rhs(t, X)
+        try:
+            dX = rhs(t, X)
+        except (ArithmeticError, ValueError) as exc:
+            k = locate(t, X) if locate is not None else None
+            raise _NonFinite(
+                t, k, math.nan, f"{exc} while evaluating the right-hand side"
+            ) from None
         if not np.isfinite(dX).all():
             k = int(np.nonzero(~np.isfinite(dX))[0][0])
             raise _NonFinite(t, k, float(dX[k]))
@@ -96,20 +111,20 @@ def integrate_reference(rhs, X0: np.ndarray, t_grid: np.ndarray, opts: Reference
     start = time.perf_counter()
     steps = 0
     if t1 > t0:
-        solver = METHODS[opts.method](
-            fun, t0, X0, t1, rtol=opts.rtol, atol=opts.atol, max_step=opts.max_step
-        )
-        while True:
+        try:  # the constructor already evaluates fun (initial step selection)
+            solver = METHODS[opts.method](
+                fun, t0, X0, t1, rtol=opts.rtol, atol=opts.atol, max_step=opts.max_step
+            )
+        except _NonFinite as exc:
+            solver = None
+            status = "nonfinite"
+            failure = exc.failure()
+        while solver is not None:
             try:
                 message = solver.step()
             except _NonFinite as exc:
                 status = "nonfinite"
-                failure = {
-                    "index": exc.index,
-                    "time": exc.t,
-                    "value": exc.value,
-                    "cause": "the derivative became NaN or infinite",
-                }
+                failure = exc.failure()
                 break
             if solver.status == "failed":
                 status = "failed"
@@ -152,7 +167,7 @@ def integrate_reference(rhs, X0: np.ndarray, t_grid: np.ndarray, opts: Reference
     wall = time.perf_counter() - start
     t_out = t_grid[:filled]
     X_out = out[:filled]
-    if failure is not None:
+    if failure is not None and solver is not None:
         last_t = float(solver.t)
         if last_t > t_out[-1]:
             t_out = np.append(t_out, last_t)

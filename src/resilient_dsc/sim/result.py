@@ -21,6 +21,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -186,7 +187,7 @@ class SimulationResult:
         return pd.DataFrame({"t": self.t, **{n: self.signals[n] for n in self.names}})
 
     def summary_dict(self) -> dict[str, Any]:
-        """Everything ``summary.json`` holds: status, message, stats, info, per-subsystem metrics."""
+        """What ``summary.json`` holds: status, message, stats, info, per-subsystem metrics."""
         return {
             "scenario": self.scenario,
             "controllers": list(self.controllers),
@@ -207,8 +208,6 @@ class SimulationResult:
 
 def _ordered_names(names, orders: tuple[int, ...]) -> list[str]:
     """Sort signal names by (group, subsystem, state index) for the CSV layout."""
-    import re
-
     pattern = re.compile(r"^([A-Za-z]+?)(\d+)(?:_(\d+))?$")
 
     def key(name: str):

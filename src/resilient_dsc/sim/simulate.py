@@ -34,8 +34,9 @@ def resolve_gains(scenario: Scenario, controller: str | None) -> list[Gains]:
         elif controller in ("proposed", "nonadaptive"):
             if not isinstance(g, ProposedGains):
                 raise InputError(
-                    f"{scenario.source}: controller: --controller {controller}: subsystem {i} has domination gains only; "
-                    "give it a proposed controller table (D, b, alpha, ...) in the scenario"
+                    f"{scenario.source}: controller: --controller {controller}: subsystem {i} "
+                    "has domination gains only; give it a proposed controller table "
+                    "(D, b, alpha, ...) in the scenario"
                 )
             out.append(replace(g, adaptive=controller == "proposed"))
         elif controller == "domination":
@@ -80,8 +81,10 @@ def simulate(
         Override every subsystem's controller type.
     horizon, output_step : float, optional
         Override the scenario's horizon T and output grid step (s).
-    backend : {"reference"}
-        ``"reference"``: SciPy method classes (see :mod:`resilient_dsc.sim.reference`).
+    backend : {"reference", "compiled"}
+        ``"reference"``: SciPy method classes (see :mod:`resilient_dsc.sim.reference`);
+        ``"compiled"``: the same loop and laws compiled with Numba, integrated by a Numba port
+        of SciPy's RK23/RK45/DOP853 (see :mod:`resilient_dsc.sim.compiled`).
     method, rtol, atol, max_step : integrator settings (SciPy semantics). Unset values come
         from the scenario's ``[solver]`` table, then from :class:`ReferenceOptions`
         (DOP853, rtol 1e-11, atol 1e-13).
@@ -149,7 +152,9 @@ def simulate(
     if backend == "compiled":
         raw = _compiled_backend()(loop, t_grid, opts)
     else:
-        raw = integrate_reference(loop.rhs, loop.initial_state(), t_grid, opts)
+        raw = integrate_reference(
+            loop.rhs, loop.initial_state(), t_grid, opts, locate=loop.locate_error
+        )
     info = {}
     Ls = [g.L for g in gains if isinstance(g, DominationGains)]
     if Ls:
