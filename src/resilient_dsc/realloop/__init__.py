@@ -1,6 +1,7 @@
 """Into the real loop: sampled-data controllers, sensors, actuators and sensitivity faults.
 
-See ``docs/realloop.md``. Public pieces: :class:`SampledController` (``step(t, y_i) -> u_i``),
+See the README section "Into the real loop". Public pieces: :class:`SampledController`
+(``step(t, y_i) -> u_i``),
 :func:`simulate_realloop` (dispatched to by :func:`resilient_dsc.sim.simulate`), the device
 models and the faults with their A3 bounds (:func:`fault_bounds`).
 """

@@ -6,7 +6,8 @@
     table = sweep("sweeps/example2_phi.toml", out="out/sweep-example2")  # pyarrow.Table
     df = table.to_pandas()  # optional pandas
 
-See ``docs/sweeps.md`` for the spec format, the result columns and resuming.
+See the README section "Robustness maps and sweeps" for the spec format, the result
+columns and resuming.
 """
 
 from .api import sweep
