@@ -38,7 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rtol", type=positive, help="relative tolerance (default 1e-11)")
     p.add_argument("--atol", type=positive, help="absolute tolerance (default 1e-13)")
     p.add_argument("--max-step", type=positive, help="largest integrator step (s)")
-    g = p.add_argument_group("real loop (see the README section \"Into the real loop\")")
+    g = p.add_argument_group('real loop (see the README section "Into the real loop")')
     g.add_argument(
         "--sample-period",
         type=positive,
