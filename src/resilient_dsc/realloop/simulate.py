@@ -19,7 +19,7 @@ from ..control import DominationGains, make_controller
 from ..errors import InputError
 from ..scenarios import Scenario, load_scenario
 from ..sim.reference import integrate_reference
-from ..sim.result import STATUS_MESSAGES, SimulationResult
+from ..sim.result import SimulationResult
 from ..sim.simulate import assemble_result, output_grid, resolve_gains, solver_options
 from .loop import DeviceClosedLoop, integrate_sampled
 from .options import RealLoopSpec, realloop_spec
@@ -130,35 +130,5 @@ def _commanded(loop: DeviceClosedLoop, t: np.ndarray, X: np.ndarray) -> np.ndarr
 
 
 def _sampled_result(scenario: Scenario, loop, raw, info: dict) -> SimulationResult:
-    names = loop.state_names()
-    signals = {name: raw.X[:, k].copy() for k, name in enumerate(names)}
-    N = loop.plant.N
-    for i in range(N):
-        signals[f"u{i + 1}"] = raw.held["u"][:, i].copy()
-        signals[f"y{i + 1}"] = raw.held["y"][:, i].copy()
-        signals[f"phi{i + 1}"] = raw.held["phi"][:, i].copy()
-        signals[f"ucmd{i + 1}"] = raw.held["ucmd"][:, i].copy()
-        signals[f"ymeas{i + 1}"] = raw.held["ymeas"][:, i].copy()
-    failure = None
-    message = STATUS_MESSAGES[raw.status]
-    if raw.failure is not None:
-        f = dict(raw.failure)
-        idx = f.pop("index")
-        sub = loop.subsystem_of(idx) if idx is not None else None
-        sig = names[idx] if idx is not None else None
-        failure = {"subsystem": sub, "signal": sig, **f}
-        where = f"subsystem {sub}, signal {sig}" if sub is not None else "the integrator"
-        value = f" = {f['value']:.4g}" if f.get("value") is not None else ""
-        message = f"{raw.status}: {where}{value} at t = {f['time']:.6g} s: {f['cause']}"
-    return SimulationResult(
-        scenario=scenario.name,
-        controllers=tuple(c.kind for c in loop.controllers),
-        orders=loop.plant.orders,
-        t=raw.t.copy(),
-        signals=signals,
-        status=raw.status,
-        message=message,
-        stats=raw.stats,
-        info=info,
-        failure=failure,
-    )
+    held = {k: raw.held[k] for k in ("u", "y", "phi", "ucmd", "ymeas")}
+    return assemble_result(scenario, loop, raw, info, outputs=held)

@@ -191,19 +191,29 @@ def output_grid(T: float, h: float) -> np.ndarray:
 
 
 def assemble_result(
-    scenario: Scenario, loop: ClosedLoop, raw: RawTrajectory, info: dict
+    scenario: Scenario,
+    loop: ClosedLoop,
+    raw: RawTrajectory,
+    info: dict,
+    outputs: dict[str, np.ndarray] | None = None,
 ) -> SimulationResult:
-    """Name the sampled states and add u, y, phi (recomputed from the states)."""
+    """Name the sampled states, add the per-subsystem signals, and word the outcome.
+
+    ``outputs`` maps signal groups (``"u"``, ``"y"``, ``"phi"``, ...) to arrays of shape
+    (K, N) already on the grid (e.g. the held values of a sampled-data run); without it u, y
+    and phi are recomputed from the states with :meth:`ClosedLoop.outputs`.
+    """
     names = loop.state_names()
     signals = {name: raw.X[:, k].copy() for k, name in enumerate(names)}
     K, N = raw.t.size, loop.plant.N
-    U, Y, PHI = np.empty((K, N)), np.empty((K, N)), np.empty((K, N))
-    for r in range(K):
-        U[r], Y[r], PHI[r] = loop.outputs(float(raw.t[r]), raw.X[r])
-    for i in range(N):
-        signals[f"u{i + 1}"] = U[:, i]
-        signals[f"y{i + 1}"] = Y[:, i]
-        signals[f"phi{i + 1}"] = PHI[:, i]
+    if outputs is None:
+        U, Y, PHI = np.empty((K, N)), np.empty((K, N)), np.empty((K, N))
+        for r in range(K):
+            U[r], Y[r], PHI[r] = loop.outputs(float(raw.t[r]), raw.X[r])
+        outputs = {"u": U, "y": Y, "phi": PHI}
+    for group, values in outputs.items():
+        for i in range(N):
+            signals[f"{group}{i + 1}"] = np.array(values[:, i], dtype=float)
     failure = None
     message = STATUS_MESSAGES[raw.status]
     if raw.failure is not None:
