@@ -51,7 +51,8 @@ def test_bad_flag_value_is_one_line_exit_2(capsys):
     with pytest.raises(SystemExit) as info:
         cli(["run", "example2", "--horizon", "-1"])
     assert info.value.code == 2
-    assert "error:" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith("error: resilient-dsc run: argument --horizon") and err.count("\n") == 1
 
 
 def test_unknown_scenario_exit_2(capsys):
