@@ -20,7 +20,7 @@ from ..errors import InputError
 from ..scenarios import Scenario, load_scenario
 from ..sim.reference import integrate_reference
 from ..sim.result import SimulationResult
-from ..sim.simulate import assemble_result, output_grid, resolve_gains, solver_options
+from ..sim.simulate import assemble_result, resolve_gains, run_settings
 from .loop import DeviceClosedLoop, integrate_sampled
 from .options import RealLoopSpec, realloop_spec
 
@@ -79,14 +79,10 @@ def simulate_realloop(
     spec = effective_spec(
         scenario, sample_period=sample_period, u_max=u_max, quantum=quantum, noise=noise
     )
-    T = scenario.horizon if horizon is None else float(horizon)
-    h = scenario.output_step if output_step is None else float(output_step)
-    if not T > 0:
-        raise ValueError(f"horizon must be > 0, got {T}")
-    if not 0 < h <= T:
-        raise ValueError(f"output_step must be in (0, horizon], got {h}")
-    opts = solver_options(
+    t_grid, opts = run_settings(
         scenario,
+        horizon,
+        output_step,
         method=method,
         rtol=rtol,
         atol=atol,
@@ -97,7 +93,6 @@ def simulate_realloop(
     base = ideal_scenario(scenario)
     gains = resolve_gains(base, controller)
     controllers = [make_controller(g) for g in gains]
-    t_grid = output_grid(T, h)
     info: dict[str, Any] = {
         "realloop": spec.describe(),
         "sample_period": spec.sample_period,

@@ -38,7 +38,7 @@ from ..errors import InputError
 from ..scenarios import Scenario, load_scenario
 from ..scenarios.expr import Binary, Num
 from .result import SETTLING_THRESHOLD, STATUS_MESSAGES, ULTIMATE_WINDOW
-from .simulate import BACKENDS, output_grid, resolve_gains, simulate, solver_options
+from .simulate import BACKENDS, resolve_gains, run_settings, simulate
 
 VARIATION_KEYS = ("x0", "x0_scale", "gains", "phi_amplitude")
 CHUNK = 256  #: runs per compiled call (progress is reported between chunks)
@@ -254,13 +254,8 @@ def _compiled(scenario, variations, controller, workers, given, progress) -> lis
             "pip install 'resilient-dsc[fast]' or use backend='reference'"
         ) from None
 
-    T = scenario.horizon if given["horizon"] is None else float(given["horizon"])
-    h = scenario.output_step if given["output_step"] is None else float(given["output_step"])
-    if not T > 0 or not 0 < h <= T:
-        raise ValueError(f"need horizon > 0 and 0 < output_step <= horizon, got {T}, {h}")
-    opts = solver_options(
-        scenario, **{k: v for k, v in given.items() if k not in ("horizon", "output_step")}
-    )
+    solver = {k: v for k, v in given.items() if k not in ("horizon", "output_step")}
+    grid, opts = run_settings(scenario, given["horizon"], given["output_step"], **solver)
     args = driver_args(opts)
     base = resolve_gains(scenario, controller)
     prep = prepare(scenario.plant, base)
@@ -278,7 +273,6 @@ def _compiled(scenario, variations, controller, workers, given, progress) -> lis
         x0s[k] = np.concatenate([np.asarray(x, float) for x in variation_x0(scenario, var, k)])
         CPs[k] = gain_array(gains)
         amps[k] = variation_amplitudes(N, var, k)
-    grid = output_grid(T, h)
     mod = prep.plant.module
     S = prep.S
     import numba

@@ -131,14 +131,10 @@ def simulate(
             max_nfev=max_nfev,
             **devices,
         )
-    T = scenario.horizon if horizon is None else float(horizon)
-    h = scenario.output_step if output_step is None else float(output_step)
-    if not T > 0:
-        raise ValueError(f"horizon must be > 0, got {T}")
-    if not 0 < h <= T:
-        raise ValueError(f"output_step must be in (0, horizon], got {h}")
-    opts = solver_options(
+    t_grid, opts = run_settings(
         scenario,
+        horizon,
+        output_step,
         method=method,
         rtol=rtol,
         atol=atol,
@@ -148,7 +144,6 @@ def simulate(
     )
     gains = resolve_gains(scenario, controller)
     loop = ClosedLoop(scenario.plant, [make_controller(g) for g in gains])
-    t_grid = output_grid(T, h)
     if backend == "compiled":
         raw = _compiled_backend()(loop, t_grid, opts)
     else:
@@ -172,6 +167,19 @@ def _compiled_backend():
             "pip install 'resilient-dsc[fast]' or use backend='reference'"
         ) from None
     return integrate_compiled
+
+
+def run_settings(
+    scenario: Scenario, horizon: float | None, output_step: float | None, **solver
+) -> tuple[np.ndarray, ReferenceOptions]:
+    """The output grid (horizon, step overridden or the scenario's) and integrator options."""
+    T = scenario.horizon if horizon is None else float(horizon)
+    h = scenario.output_step if output_step is None else float(output_step)
+    if not T > 0:
+        raise ValueError(f"horizon must be > 0, got {T}")
+    if not 0 < h <= T:
+        raise ValueError(f"output_step must be in (0, horizon], got {h}")
+    return output_grid(T, h), solver_options(scenario, **solver)
 
 
 def solver_options(scenario: Scenario, **given) -> ReferenceOptions:
