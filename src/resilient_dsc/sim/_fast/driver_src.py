@@ -414,36 +414,39 @@ def _metrics(T, Xs, U, rows, ok, y_last, si, band, window, out):
     """
     N = si.shape[0]
     t_last = T[rows - 1]
-    for i in range(N):
-        ub = -math.inf
-        last_out = -1
-        iae = 0.0
-        mu = -math.inf
-        prev = 0.0
-        for r in range(rows):
+    # rows outer, subsystems inner: Xs and U are read in their memory order (row-major), so a
+    # ring of 10^4 subsystems does not stride through the histories once per subsystem
+    ub = np.full(N, -math.inf)
+    last_out = np.full(N, -1)
+    iae = np.zeros(N)
+    mu = np.full(N, -math.inf)
+    for r in range(rows):
+        in_window = T[r] >= t_last - window
+        dt = T[r] - T[r - 1] if r > 0 else 0.0
+        for i in range(N):
             v = abs(Xs[r, i])
-            if T[r] >= t_last - window and (v > ub or math.isnan(v)):
-                ub = v
+            if in_window and (v > ub[i] or math.isnan(v)):
+                ub[i] = v
             if v > band:
-                last_out = r
+                last_out[i] = r
             if r > 0:
-                iae += 0.5 * (T[r] - T[r - 1]) * (v + prev)
-            prev = v
+                iae[i] += 0.5 * dt * (v + abs(Xs[r - 1, i]))
             w = abs(U[r, i])
-            if w > mu or math.isnan(w):
-                mu = w
+            if w > mu[i] or math.isnan(w):
+                mu[i] = w
+    for i in range(N):
         if not ok:
             st = math.nan
-        elif last_out < 0:
+        elif last_out[i] < 0:
             st = T[0]
-        elif last_out + 1 < rows:
-            st = T[last_out + 1]
+        elif last_out[i] + 1 < rows:
+            st = T[last_out[i] + 1]
         else:
             st = math.nan
-        out[i, 0] = ub
+        out[i, 0] = ub[i]
         out[i, 1] = st
-        out[i, 2] = iae
-        out[i, 3] = mu
+        out[i, 2] = iae[i]
+        out[i, 3] = mu[i]
         out[i, 4] = y_last[si[i, 3] - 1] if si[i, 4] == 0 else math.nan
 
 
