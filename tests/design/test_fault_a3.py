@@ -5,32 +5,28 @@ from __future__ import annotations
 import json
 
 import pytest
+from _fixtures import PROPOSED_N2
 
 from resilient_dsc import check, load_scenario
 from resilient_dsc.cli import main as cli
 
-BASE = """
+BASE = (
+    """
 name = "faulty"
 horizon = 10.0
 [[subsystems]]
 x0 = [0.5, 0.0]
 sensitivity = "1 + 0.2*sin(t)"
 psi = ["0", "0.5*sin(x1_1)"]
-[subsystems.controller]
-type = "proposed"
-D = 2.0
-b = [2.0, 1.0]
-alpha = [4.0, 1.5]
-kappa = 0.01
-delta = 1.0
-rho = 50.0
-sigma = 1e-5
-k = [0.0, 0.5]
+"""
+    + PROPOSED_N2
+    + """k = [0.0, 0.5]
 [subsystems.fault]
 type = "step"
 time = 5.0
 value = 0.4
 """
+)
 
 
 def scenario(tmp_path, extra: str):

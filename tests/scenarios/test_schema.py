@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import pytest
+from _fixtures import PROPOSED_N2
 
 from resilient_dsc import ScenarioError, load_scenario
 from resilient_dsc.cli import main as cli
 from resilient_dsc.scenarios import list_scenarios
 
-BASE = """
+BASE = (
+    """
 name = "two"
 horizon = 2.0
 output_step = 0.01
@@ -18,16 +20,9 @@ g = 9.8
 x0 = [0.4, 0.1]
 sensitivity = "1 + 0.3*sin(t)"
 psi = ["0.5*sin(x2_1)", "g/9.8*x1_1 + 0.1*u1"]
-[subsystems.controller]
-type = "proposed"
-D = 2.0
-b = [2.0, 1.0]
-alpha = [4.0, 1.5]
-kappa = 0.01
-delta = 1.0
-rho = 50.0
-sigma = 1e-5
-k = [0.5, 1.1]
+"""
+    + PROPOSED_N2
+    + """k = [0.5, 1.1]
 [[subsystems]]
 x0 = [0.2, 0.0]
 sensitivity = "1"
@@ -36,6 +31,7 @@ psi = ["0", "sin(x1_1)"]
 type = "domination"
 L = 3.0
 """
+)
 
 SENTINEL = "resilient_dsc_pwned"
 

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from ..sim.closed_loop import ClosedLoop
-from ..sim.reference import METHODS, RawTrajectory, ReferenceOptions
+from ..sim.reference import METHODS, RawTrajectory, ReferenceOptions, failure_record
 from .options import RealLoopSpec
 from .sampled import SampledController
 
@@ -158,23 +158,15 @@ def integrate_sampled(
         j = int(np.argmax(big)) if big.size else 0
         if big.size and not big[j] <= bound:
             status = "diverged" if np.isfinite(big[j]) else "nonfinite"
-            failure = {
-                "index": nx + j,
-                "time": tk,
-                "value": float(cstate[j]),
-                "cause": f"|value| exceeded the divergence bound {bound:g}",
-            }
+            failure = failure_record(
+                nx + j, tk, float(cstate[j]), f"|value| exceeded the divergence bound {bound:g}"
+            )
             t_fail, X_fail = tk, np.concatenate([x, cstate])
             break
         if not all(math.isfinite(v) for v in ucmd):
             i = next(i for i, v in enumerate(ucmd) if not math.isfinite(v))
             status = "nonfinite"
-            failure = {
-                "index": x1[i],
-                "time": tk,
-                "value": None,
-                "cause": f"the input u{i + 1} became NaN or infinite",
-            }
+            failure = failure_record(x1[i], tk, None, f"the input u{i + 1} became NaN or infinite")
             break
         # grid points of this interval
         while filled < G and kidx[filled] == k and t_grid[filled] <= tk + 1e-12 * max(1.0, tk):
@@ -197,34 +189,24 @@ def integrate_sampled(
         except Exception as exc:  # noqa: BLE001 - reported as data
             status, failure = (
                 "failed",
-                {
-                    "index": None,
-                    "time": tk,
-                    "value": None,
-                    "cause": f"solver could not start: {exc}",
-                },
+                failure_record(None, tk, None, f"solver could not start: {exc}"),
             )
             break
         while True:
             message = solver.step()
             if solver.status == "failed":
                 status = "failed"
-                failure = {
-                    "index": None,
-                    "time": float(solver.t),
-                    "value": None,
-                    "cause": str(message),
-                }
+                failure = failure_record(None, float(solver.t), None, str(message))
                 break
             steps += 1
             if opts.max_nfev is not None and nfev > opts.max_nfev:
                 status = "failed"
-                failure = {
-                    "index": None,
-                    "time": float(solver.t),
-                    "value": None,
-                    "cause": f"more than max_nfev = {opts.max_nfev} right-hand-side calls",
-                }
+                failure = failure_record(
+                    None,
+                    float(solver.t),
+                    None,
+                    f"more than max_nfev = {opts.max_nfev} right-hand-side calls",
+                )
                 break
             hi = filled
             while hi < G and kidx[hi] == k and t_grid[hi] <= solver.t:
@@ -238,12 +220,12 @@ def integrate_sampled(
             j = int(np.argmax(yabs))
             if not yabs[j] <= bound:
                 status = "diverged" if np.isfinite(yabs[j]) else "nonfinite"
-                failure = {
-                    "index": j,
-                    "time": float(solver.t),
-                    "value": float(solver.y[j]),
-                    "cause": f"|value| exceeded the divergence bound {bound:g}",
-                }
+                failure = failure_record(
+                    j,
+                    float(solver.t),
+                    float(solver.y[j]),
+                    f"|value| exceeded the divergence bound {bound:g}",
+                )
                 break
             if solver.status == "finished":
                 break

@@ -53,13 +53,18 @@ class ReferenceOptions:
             raise ValueError(f"divergence_bound must be > 0, got {self.divergence_bound}")
 
 
+def failure_record(index: int | None, time: float, value: float | None, cause: str) -> dict:
+    """The ``failure`` entry of a :class:`RawTrajectory` (state index, time, value, cause)."""
+    return {"index": index, "time": time, "value": value, "cause": cause}
+
+
 class _NonFinite(Exception):
     def __init__(self, t: float, index: int | None, value: float, cause: str | None = None):
         self.t, self.index, self.value = t, index, value
         self.cause = cause or "the derivative became NaN or infinite"
 
     def failure(self) -> dict:
-        return {"index": self.index, "time": self.t, "value": self.value, "cause": self.cause}
+        return failure_record(self.index, self.t, self.value, self.cause)
 
 
 @dataclass
@@ -128,23 +133,18 @@ def integrate_reference(
                 break
             if solver.status == "failed":
                 status = "failed"
-                failure = {
-                    "index": None,
-                    "time": float(solver.t),
-                    "value": None,
-                    "cause": str(message),
-                }
+                failure = failure_record(None, float(solver.t), None, str(message))
                 break
             steps += 1
             t_new = solver.t
             if opts.max_nfev is not None and nfev > opts.max_nfev:
                 status = "failed"
-                failure = {
-                    "index": None,
-                    "time": float(t_new),
-                    "value": None,
-                    "cause": f"more than max_nfev = {opts.max_nfev} right-hand-side calls",
-                }
+                failure = failure_record(
+                    None,
+                    float(t_new),
+                    None,
+                    f"more than max_nfev = {opts.max_nfev} right-hand-side calls",
+                )
                 break
             hi = np.searchsorted(t_grid, t_new, side="right")
             if hi > filled:
@@ -155,12 +155,12 @@ def integrate_reference(
             k = int(np.argmax(big))
             if not big[k] <= opts.divergence_bound:
                 status = "diverged" if np.isfinite(big[k]) else "nonfinite"
-                failure = {
-                    "index": k,
-                    "time": float(t_new),
-                    "value": float(solver.y[k]),
-                    "cause": f"|value| exceeded the divergence bound {opts.divergence_bound:g}",
-                }
+                failure = failure_record(
+                    k,
+                    float(t_new),
+                    float(solver.y[k]),
+                    f"|value| exceeded the divergence bound {opts.divergence_bound:g}",
+                )
                 break
             if solver.status == "finished":
                 break
