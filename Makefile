@@ -12,7 +12,7 @@ $(BIN)/python:
 
 # one install of the package with every extra the tests and benchmarks use
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install -q -e ".[test,fast,sweep,control]"
+	$(BIN)/python -m pip install -q -e ".[test,fast,sweep,control,tune,docs]"
 	touch $@
 
 run: $(VENV)/.installed  ## reproduce the paper into out/
