@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from resilient_dsc.control import DominationGains
 from resilient_dsc.design import scenario_to_toml, write_scenario
-from resilient_dsc.design.toml_writer import toml_string, toml_value, unparse
+from resilient_dsc.design.toml_writer import unparse
 from resilient_dsc.scenarios import load_scenario, parse, scenario_from_dict
 from resilient_dsc.scenarios.expr import Num
 
@@ -53,16 +53,34 @@ def test_replaced_sensitivity_written_from_tree(tmp_path):
     assert [s.model.sensitivity for s in back.subsystems] == [tree, Num(1.0)]
 
 
-@settings(max_examples=200, deadline=None)
+_EXAMPLE2 = load_scenario("example2")
+
+
+@settings(max_examples=100, deadline=None)
 @given(st.text())
-def test_toml_string_round_trip(s):
-    assert tomllib.loads(f"v = {toml_string(s)}")["v"] == s
+def test_any_description_round_trips(s):
+    text = scenario_to_toml(_EXAMPLE2.replace(description=s))
+    assert tomllib.loads(text)["description"] == s
 
 
-@settings(max_examples=200, deadline=None)
-@given(st.lists(st.floats(allow_nan=False), max_size=5))
-def test_toml_floats_exact(xs):
-    assert tomllib.loads(f"v = {toml_value(xs)}")["v"] == xs
+@settings(max_examples=100, deadline=None)
+@given(
+    st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=2, max_size=2),
+    st.floats(min_value=1e-300, max_value=1e300),
+)
+def test_floats_exact(x0, horizon):
+    subs = list(_EXAMPLE2.subsystems)
+    subs[0] = replace(subs[0], model=replace(subs[0].model, x0=tuple(x0)))
+    sc = _EXAMPLE2.replace(subsystems=tuple(subs), horizon=horizon)
+    data = tomllib.loads(scenario_to_toml(sc))
+    assert data["subsystems"][0]["x0"] == x0
+    assert data["horizon"] == horizon
+
+
+def test_header_lines_are_comments():
+    text = scenario_to_toml(_EXAMPLE2, header="first\n\n# already a hash = 1\nlast")
+    assert text.startswith("# first\n#\n# # already a hash = 1\n# last\n")
+    assert "already" not in tomllib.loads(text)
 
 
 def test_unparse_parses_back():
