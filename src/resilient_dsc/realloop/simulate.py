@@ -65,6 +65,7 @@ def simulate_realloop(
     u_max: float | None = None,
     quantum: float | None = None,
     noise: Mapping[str, Any] | None = None,
+    backend: str = "reference",
 ) -> SimulationResult:
     """Run ``scenario`` with its devices (see :mod:`resilient_dsc.realloop`).
 
@@ -76,6 +77,11 @@ def simulate_realloop(
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
+    if backend != "reference":
+        raise InputError(
+            f"{scenario.source}: backend: sample period, sensor, actuator and fault "
+            "options run on the reference backend only; use backend='reference'"
+        )
     spec = effective_spec(
         scenario, sample_period=sample_period, u_max=u_max, quantum=quantum, noise=noise
     )

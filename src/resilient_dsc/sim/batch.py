@@ -11,6 +11,10 @@ A *variation* is a dict; every key is optional (``{}`` is the scenario itself):
                     :class:`~resilient_dsc.DominationGains`, validated as there
 ``phi_amplitude``   scales each sensitivity about 1: ``phi_i -> 1 + a_i (phi_i - 1)``; a number
                     (all subsystems) or one number per subsystem
+``phi_sine``        replaces every sensitivity by ``phi_i(t) = 1 + a sin(w t + p_i)`` (the sweep
+                    and tuning axes): ``{"amplitude": a, "frequency": w, "phase": p}`` with
+                    ``phase`` one number or one per subsystem (default 0); not together with
+                    ``phi_amplitude``
 ==================  ========================================================================
 
 With ``backend="compiled"`` the runs go to one Numba ``prange`` loop over all cores
@@ -36,11 +40,12 @@ import numpy as np
 from ..control import DominationGains, GainError, Gains, ProposedGains
 from ..errors import InputError
 from ..scenarios import Scenario, load_scenario
-from ..scenarios.expr import Binary, Num
+from ..scenarios.expr import Binary, Call, Expr, Num, Var
 from .result import SETTLING_THRESHOLD, STATUS_MESSAGES, ULTIMATE_WINDOW
 from .simulate import BACKENDS, resolve_gains, run_settings, simulate
 
-VARIATION_KEYS = ("x0", "x0_scale", "gains", "phi_amplitude")
+VARIATION_KEYS = ("x0", "x0_scale", "gains", "phi_amplitude", "phi_sine")
+SINE_KEYS = ("amplitude", "frequency", "phase")
 CHUNK = 256  #: runs per compiled call (progress is reported between chunks)
 
 
@@ -121,6 +126,54 @@ def variation_amplitudes(N: int, var: Mapping, k: int) -> np.ndarray:
     return np.asarray(vals, dtype=float)
 
 
+def _finite(k: int, key: str, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        _fail(k, key, f"expected a finite number, got {v!r}")
+    return float(v)
+
+
+def variation_sine(N: int, var: Mapping, k: int) -> tuple[float, float, list[float]] | None:
+    """``(a, w, [p_1..p_N])`` of the ``phi_sine`` key of variation ``k`` (None without it)."""
+    if "phi_sine" not in var:
+        return None
+    sine = var["phi_sine"]
+    if not isinstance(sine, Mapping):
+        _fail(k, "phi_sine", f"expected a dict with {', '.join(SINE_KEYS)}, got {sine!r}")
+    bad = sorted(set(sine) - set(SINE_KEYS))
+    if bad:
+        _fail(k, f"phi_sine.{bad[0]}", f"unknown key (known: {', '.join(SINE_KEYS)})")
+    for key in ("amplitude", "frequency"):
+        if key not in sine:
+            _fail(k, f"phi_sine.{key}", "missing")
+    a = _finite(k, "phi_sine.amplitude", sine["amplitude"])
+    w = _finite(k, "phi_sine.frequency", sine["frequency"])
+    if not 0 <= a < 1:
+        _fail(k, "phi_sine.amplitude", f"must be in [0, 1) so that phi_i > 0 (A3), got {a}")
+    phases = _per_subsystem(k, "phi_sine.phase", sine.get("phase", 0.0), N)
+    p = [_finite(k, f"phi_sine.phase[{i}]", v) for i, v in enumerate(phases, 1)]
+    if "phi_amplitude" in var:
+        _fail(k, "phi_sine", "phi_sine replaces phi_i; it cannot be combined with phi_amplitude")
+    return a, w, p
+
+
+def sine_sensitivity(a: float, w: float, p: float) -> Expr:
+    """phi(t) = 1 + a sin(w t + p) as an expression tree (the sweep and tuning axes)."""
+    arg = Binary("+", Binary("*", Num(float(w)), Var("t")), Num(float(p)))
+    return Binary("+", Num(1.0), Binary("*", Num(float(a)), Call("sin", (arg,))))
+
+
+def variation_overrides(N: int, var: Mapping, k: int) -> np.ndarray:
+    """The driver's sensitivity override ``PH`` (N, 4) of variation ``k`` (see driver_src)."""
+    ph = np.zeros((N, 4))
+    sine = variation_sine(N, var, k)
+    if sine is None:
+        ph[:, 1] = variation_amplitudes(N, var, k)
+        return ph
+    a, w, p = sine
+    ph[:, 0], ph[:, 1], ph[:, 2], ph[:, 3] = 1.0, a, w, p
+    return ph
+
+
 def check_variation(var, k: int) -> Mapping:
     if not isinstance(var, Mapping):
         _fail(k, "variation", f"expected a dict, got {type(var).__name__}")
@@ -140,6 +193,10 @@ def apply_variation(scenario: Scenario, var: Mapping, k: int = 0, controller=Non
         for s, xi in zip(scenario.subsystems, x0, strict=False)
     )
     out = scenario.replace(subsystems=subs).with_gains(gains)
+    sine = variation_sine(scenario.N, var, k)
+    if sine is not None:
+        a, w, p = sine
+        return out.with_sensitivities([sine_sensitivity(a, w, pi) for pi in p])
     amp = variation_amplitudes(scenario.N, var, k)
     if np.any(amp != 1.0):
         exprs = [
@@ -263,7 +320,7 @@ def _compiled(scenario, variations, controller, workers, given, progress) -> lis
     kinds = [type(g) for g in base]
     x0s = np.empty((R, scenario.plant.n_states))
     CPs = np.empty((R, prep.layout.cp_size))
-    amps = np.empty((R, N))
+    PHs = np.empty((R, N, 4))
     from ._fast.system import gain_array
 
     for k, var in enumerate(variations):
@@ -272,7 +329,7 @@ def _compiled(scenario, variations, controller, workers, given, progress) -> lis
             _fail(k, "gains", "a variation cannot change the controller type")
         x0s[k] = np.concatenate([np.asarray(x, float) for x in variation_x0(scenario, var, k)])
         CPs[k] = gain_array(gains)
-        amps[k] = variation_amplitudes(N, var, k)
+        PHs[k] = variation_overrides(N, var, k)
     mod = prep.plant.module
     S = prep.S
     import numba
@@ -291,7 +348,7 @@ def _compiled(scenario, variations, controller, workers, given, progress) -> lis
         for a in range(0, R, CHUNK):
             b = min(R, a + CHUNK)
             m, inf = mod.run_batch(
-                S, x0s[a:b], CPs[a:b], amps[a:b], grid, *args, SETTLING_THRESHOLD, ULTIMATE_WINDOW
+                S, x0s[a:b], CPs[a:b], PHs[a:b], grid, *args, SETTLING_THRESHOLD, ULTIMATE_WINDOW
             )
             metrics[a:b], info[a:b] = m, inf
             if progress:
@@ -364,4 +421,4 @@ def state_name(scenario: Scenario, gains: list[Gains], index: int) -> tuple[int,
     raise IndexError(f"state index {index} out of range")
 
 
-__all__ = ["VARIATION_KEYS", "apply_variation", "simulate_batch"]
+__all__ = ["VARIATION_KEYS", "apply_variation", "simulate_batch", "sine_sensitivity"]

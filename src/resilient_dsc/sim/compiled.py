@@ -35,6 +35,7 @@ from ._fast.system import (
     Layout,
     gain_array,
     layout,
+    sensitivity_overrides,
     system_tuple,
     tableau,
 )
@@ -105,10 +106,12 @@ class Prepared:
     x0: np.ndarray
 
 
-def prepare(plant: Plant, gains: list) -> Prepared:
+def prepare(plant: Plant, gains: list, u_max: np.ndarray | None = None) -> Prepared:
+    """Compile ``plant`` and pack it with ``gains``; ``u_max`` (N,) saturates the plant input."""
     cp = compile_plant(plant)
     lay = layout(plant, gains)
-    S = system_tuple(cp.psi, cp.phi, lay, gain_array(gains), np.ones(plant.N))
+    umax = np.full(plant.N, np.inf) if u_max is None else np.asarray(u_max, dtype=np.float64)
+    S = system_tuple(cp.psi, cp.phi, lay, gain_array(gains), sensitivity_overrides(plant.N), umax)
     return Prepared(cp, lay, S, np.asarray(plant.x0, dtype=np.float64))
 
 

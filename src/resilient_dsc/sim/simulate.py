@@ -111,15 +111,11 @@ def simulate(
     if dict(scenario.options).get("realloop") is not None or any(
         v is not None for v in devices.values()
     ):
-        from ..realloop import simulate_realloop  # issue 6
+        from ..realloop import simulate_realloop
 
-        if backend != "reference":
-            raise InputError(
-                f"{scenario.source}: backend: sample period, sensor, actuator and fault "
-                "options run on the reference backend only; use backend='reference'"
-            )
         return simulate_realloop(
             scenario,
+            backend=backend,
             controller=controller,
             horizon=horizon,
             output_step=output_step,

@@ -11,7 +11,12 @@ System tuple ``S`` (all NumPy arrays, see :mod:`.system`)::
 
     S[0:3]  psi tables (it, ft, meta)        S[3:6]  phi tables (it, ft, meta)
     S[6]    sysint (N, 6): n_i, plant offset, controller start, controller end, kind, CP offset
-    S[7]    CP: controller parameters        S[8]    phi amplitude factors (N,)
+    S[7]    CP: controller parameters
+    S[8]    PH (N, 4): per-subsystem sensitivity override ``[mode, a, w, p]``: mode 0 scales
+            the scenario's phi_i about 1 by ``a`` (a = 1: unchanged); mode 1 replaces it by
+            ``1 + a sin(w t + p)`` (the sweep and tuning axes)
+    S[9]    UMAX (N,): actuator limit, the plant gets ``sat(u_i)`` at ``UMAX[i]`` (inf: none);
+            each controller's observer keeps its commanded u_i
 
 Integrator: SciPy's explicit Runge-Kutta pairs (RK23, RK45, DOP853) with SciPy's semantics
 (``select_initial_step``, RMS error norm with ``scale = atol + max(|y|, |y_new|) rtol``,
@@ -28,12 +33,14 @@ ST_OK, ST_DIVERGED, ST_NONFINITE, ST_SMALL_STEP, ST_NFEV, ST_NONFINITE_STATE = 0
 
 @_inline
 def _phi(t, S, phi):
-    """phi_i(t), each scaled about 1 by its amplitude factor (batch variations)."""
+    """phi_i(t) of (1), with the per-subsystem override ``S[8]`` (batch variations)."""
     phi_all(t, phi, S[3], S[4], S[5])
-    amp = S[8]
+    ph = S[8]
     for i in range(phi.size):
-        if amp[i] != 1.0:
-            phi[i] = 1.0 + amp[i] * (phi[i] - 1.0)
+        if ph[i, 0] == 1.0:
+            phi[i] = 1.0 + ph[i, 1] * math.sin(ph[i, 2] * t + ph[i, 3])
+        elif ph[i, 1] != 1.0:
+            phi[i] = 1.0 + ph[i, 1] * (phi[i] - 1.0)
 
 
 @_inline
@@ -79,6 +86,12 @@ def _rhs(t, X, dX, S, u, phi):
     """dX/dt of the closed loop (same layout and order of operations as ClosedLoop.rhs)."""
     _phi(t, S, phi)
     _controllers(X, dX, S, u, phi)
+    umax = S[9]
+    for i in range(u.size):  # actuator saturation: the plant gets sat(u_i)
+        if u[i] > umax[i]:
+            u[i] = umax[i]
+        elif u[i] < -umax[i]:
+            u[i] = -umax[i]
     psi_all(t, X, u, dX, S[0], S[1], S[2])
     si = S[6]
     for i in range(si.shape[0]):
@@ -451,9 +464,10 @@ def _metrics(T, Xs, U, rows, ok, y_last, si, band, window, out):
 
 
 @_jit_parallel
-def run_batch(S, x0s, CPs, amps, t_grid, rtol, atol, max_step, bound, max_nfev, tab, band, window):
+def run_batch(S, x0s, CPs, PHs, t_grid, rtol, atol, max_step, bound, max_nfev, tab, band, window):
     """Runs ``r = 0..R-1`` in parallel (prange): plant x0 ``x0s[r]``, gains ``CPs[r]``,
-    phi amplitudes ``amps[r]``; per-run metrics, outcome and counters, no trajectories."""
+    sensitivity overrides ``PHs[r]`` (N, 4); per-run metrics, outcome and counters, no
+    trajectories."""
     R = x0s.shape[0]
     si = S[6]
     N = si.shape[0]
@@ -461,7 +475,7 @@ def run_batch(S, x0s, CPs, amps, t_grid, rtol, atol, max_step, bound, max_nfev, 
     info = np.empty((R, 7))  # status, fail index, fail time, fail value, nfev, steps, rejected
     store_idx = si[:, 1].copy()
     for r in prange(R):
-        Sr = (S[0], S[1], S[2], S[3], S[4], S[5], si, CPs[r], amps[r])
+        Sr = (S[0], S[1], S[2], S[3], S[4], S[5], si, CPs[r], PHs[r], S[9])
         T, Xs, U, rows, status, fidx, ftime, fval, nfev, steps, rej, y_last = run_one(
             Sr, x0s[r], t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, True
         )

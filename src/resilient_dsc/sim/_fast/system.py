@@ -68,10 +68,29 @@ def gain_array(gains: list[Gains]) -> np.ndarray:
     return np.asarray([v for g in gains for v in gain_vector(g)], dtype=np.float64)
 
 
+PH_SCALE, PH_SINE = 0.0, 1.0  #: modes of a row of the sensitivity override ``PH``
+
+
+def sensitivity_overrides(N: int) -> np.ndarray:
+    """``PH`` that leaves every phi_i as the scenario gives it: rows ``[0, 1, 0, 0]``."""
+    ph = np.zeros((N, 4))
+    ph[:, 1] = 1.0
+    return ph
+
+
 def system_tuple(
-    psi: PlantTables, phi: PlantTables, lay: Layout, cp: np.ndarray, amp: np.ndarray
+    psi: PlantTables,
+    phi: PlantTables,
+    lay: Layout,
+    cp: np.ndarray,
+    ph: np.ndarray,
+    umax: np.ndarray,
 ) -> tuple:
-    return (psi.it, psi.ft, psi.meta, phi.it, phi.ft, phi.meta, lay.sysint, cp, amp)
+    """The driver's ``S`` (layout in ``driver_src``): plant tables, structure, gains,
+    sensitivity overrides ``ph`` (N, 4) and actuator limits ``umax`` (N,)."""
+    ph = np.ascontiguousarray(ph, dtype=np.float64).reshape(-1, 4)
+    umax = np.ascontiguousarray(umax, dtype=np.float64)
+    return (psi.it, psi.ft, psi.meta, phi.it, phi.ft, phi.meta, lay.sysint, cp, ph, umax)
 
 
 def tableau(method: str) -> tuple:
