@@ -17,6 +17,9 @@ System tuple ``S`` (all NumPy arrays, see :mod:`.system`)::
             ``1 + a sin(w t + p)`` (the sweep and tuning axes)
     S[9]    UMAX (N,): actuator limit, the plant gets ``sat(u_i)`` at ``UMAX[i]`` (inf: none);
             each controller's observer keeps its commanded u_i
+    S[10]   HOLD (N + 1,): ``HOLD[0] = 0`` continuous-time controllers; ``HOLD[0] = 1`` the
+            sampled-data hold: u_i = ``HOLD[1 + i]`` (already saturated) and the controller
+            states stay constant (zero derivative) between samples
 
 Integrator: SciPy's explicit Runge-Kutta pairs (RK23, RK45, DOP853) with SciPy's semantics
 (``select_initial_step``, RMS error norm with ``scale = atol + max(|y|, |y_new|) rtol``,
@@ -85,7 +88,15 @@ def _controllers(X, dX, S, u, phi):
 def _rhs(t, X, dX, S, u, phi):
     """dX/dt of the closed loop (same layout and order of operations as ClosedLoop.rhs)."""
     _phi(t, S, phi)
-    _controllers(X, dX, S, u, phi)
+    hold = S[10]
+    if hold[0] == 0.0:
+        _controllers(X, dX, S, u, phi)
+    else:  # sampled-data hold: u_i held, controller states frozen between samples
+        si = S[6]
+        for k in range(si[0, 2], si[si.shape[0] - 1, 3]):
+            dX[k] = 0.0
+        for i in range(u.size):
+            u[i] = hold[1 + i]
     umax = S[9]
     for i in range(u.size):  # actuator saturation: the plant gets sat(u_i)
         if u[i] > umax[i]:
@@ -475,7 +486,7 @@ def run_batch(S, x0s, CPs, PHs, t_grid, rtol, atol, max_step, bound, max_nfev, t
     info = np.empty((R, 7))  # status, fail index, fail time, fail value, nfev, steps, rejected
     store_idx = si[:, 1].copy()
     for r in prange(R):
-        Sr = (S[0], S[1], S[2], S[3], S[4], S[5], si, CPs[r], PHs[r], S[9])
+        Sr = (S[0], S[1], S[2], S[3], S[4], S[5], si, CPs[r], PHs[r], S[9], S[10])
         T, Xs, U, rows, status, fidx, ftime, fval, nfev, steps, rej, y_last = run_one(
             Sr, x0s[r], t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, True
         )

@@ -85,12 +85,15 @@ def system_tuple(
     cp: np.ndarray,
     ph: np.ndarray,
     umax: np.ndarray,
+    hold: np.ndarray | None = None,
 ) -> tuple:
     """The driver's ``S`` (layout in ``driver_src``): plant tables, structure, gains,
-    sensitivity overrides ``ph`` (N, 4) and actuator limits ``umax`` (N,)."""
+    sensitivity overrides ``ph`` (N, 4), actuator limits ``umax`` (N,) and the sampled-data
+    hold ``hold`` (N + 1,; default zeros: continuous-time controllers)."""
     ph = np.ascontiguousarray(ph, dtype=np.float64).reshape(-1, 4)
     umax = np.ascontiguousarray(umax, dtype=np.float64)
-    return (psi.it, psi.ft, psi.meta, phi.it, phi.ft, phi.meta, lay.sysint, cp, ph, umax)
+    hold = np.zeros(umax.size + 1) if hold is None else np.ascontiguousarray(hold, np.float64)
+    return (psi.it, psi.ft, psi.meta, phi.it, phi.ft, phi.meta, lay.sysint, cp, ph, umax, hold)
 
 
 def tableau(method: str) -> tuple:
