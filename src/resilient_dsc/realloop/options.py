@@ -226,7 +226,7 @@ def parse_fault(table, fld: str, fail: Fail) -> Fault:
     """``[subsystems.fault]`` with ``type = "step" | "ramp" | "dropout"``."""
     table = _table(table, fld, fail)
     kind = table.get("type")
-    if kind not in FAULTS:
+    if not isinstance(kind, str) or kind not in FAULTS:  # a list/table is not hashable
         fail(f"{fld}.type", f"must be one of {', '.join(FAULTS)}, got {kind!r}")
     _unknown(table, FAULT_KEYS[kind], fld, fail)
     for key in FAULT_REQUIRED[kind]:

@@ -26,6 +26,7 @@ import ast
 import io
 import math
 import tokenize
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -143,12 +144,19 @@ def parse(
         raise ExpressionError("empty expression")
     constants = dict(constants or {})
     try:
-        tree = ast.parse(_caret_to_power(text.strip()), mode="eval")
+        with warnings.catch_warnings():  # e.g. "invalid decimal literal": the error says it
+            warnings.simplefilter("ignore")
+            tree = ast.parse(_caret_to_power(text.strip()), mode="eval")
     except SyntaxError as exc:
         raise ExpressionError(f"syntax error at column {exc.offset}: {text.strip()!r}") from None
     except (ValueError, RecursionError, MemoryError):
         raise ExpressionError("expression cannot be parsed") from None
     return _convert(tree.body, set(variables), constants, hint, 0)
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 30 else f"{text[:12]}...({len(text)} digits)"
 
 
 def _caret_to_power(text: str) -> str:
@@ -178,7 +186,13 @@ def _convert(node: ast.AST, variables, constants, hint, depth: int) -> Expr:
     if isinstance(node, ast.Constant):
         if isinstance(node.value, bool) or not isinstance(node.value, int | float):
             raise ExpressionError(f"only numbers are allowed as literals, not {node.value!r}")
-        return Num(float(node.value))
+        try:
+            value = float(node.value)
+        except OverflowError:  # an integer literal beyond the float range
+            value = math.inf
+        if not math.isfinite(value):
+            raise ExpressionError(f"the number {_short(node.value)} is not finite as a float")
+        return Num(value)
     if isinstance(node, ast.Name):
         name = node.id
         if name in variables:
@@ -281,7 +295,10 @@ def emit(expr: Expr, slots: Mapping[str, str]) -> str:
     ``_pow`` in its namespace (see :data:`EMIT_NAMESPACE`).
     """
     if isinstance(expr, Num):
-        return f"({expr.value!r})" if math.isfinite(expr.value) else "(math.inf)"
+        v = expr.value  # folded constants may be non-finite (e.g. 10**400 in a derivative)
+        if math.isfinite(v):
+            return f"({v!r})"
+        return "(math.nan)" if math.isnan(v) else "(math.inf)" if v > 0 else "(-math.inf)"
     if isinstance(expr, Var):
         return slots[expr.name]
     if isinstance(expr, Unary):

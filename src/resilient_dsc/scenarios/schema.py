@@ -53,10 +53,20 @@ _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _RESERVED = re.compile(r"^(t|x\d+_\d+|u\d+)$")
 
 
+def one_line(text: str, limit: int = 300) -> str:
+    """``text`` safe for a one-line error message: control characters escaped (a TOML key may
+    hold a newline), at most ``limit`` characters, never empty (``''``)."""
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text)[: limit + 1])
+    if len(text) > limit:
+        text = text[: limit - 3] + "..."
+    return text or "''"
+
+
 class ScenarioError(InputError):
-    """Bad scenario input: ``str(err)`` is ``FILE: FIELD: what is wrong``."""
+    """Bad scenario input: ``str(err)`` is ``FILE: FIELD: what is wrong`` (one line)."""
 
     def __init__(self, source: str, field: str, message: str):
+        field, message = one_line(field, 120), one_line(message)
         super().__init__(f"{source}: {field}: {message}")
         self.source, self.field, self.message = source, field, message
 
@@ -242,7 +252,10 @@ def _number(value, fld: str, constants: Mapping[str, float], fail) -> float:
     if isinstance(value, bool):
         fail(fld, f"expected a number, got {value!r}")
     if isinstance(value, int | float):
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:  # an integer beyond the float range (TOML allows any length)
+            fail(fld, f"must be finite, got an integer of {len(str(abs(value)))} digits")
     elif isinstance(value, str):
         try:
             from .expr import evaluate
@@ -269,7 +282,7 @@ def _expression(text, fld: str, variables, constants, hint, fail) -> tuple[Expr,
     if isinstance(text, bool):
         fail(fld, f"expected an expression string, got {text!r}")
     if isinstance(text, int | float):
-        text = repr(float(text))
+        text = repr(_number(text, fld, constants, fail))
     if not isinstance(text, str):
         fail(fld, f"expected an expression string, got {type(text).__name__}")
     try:
