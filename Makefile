@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 OUT    ?= out
 PYTEST_ARGS ?= -m "not slow"
 
-.PHONY: run test test-all lint format bench clean
+.PHONY: run test test-all lint format bench clean docs
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,9 @@ format: $(VENV)/.installed
 
 bench: $(VENV)/.installed
 	$(BIN)/resilient-dsc bench
+
+docs: $(VENV)/.installed  ## the documentation site into docs/_build/html (warnings are errors)
+	$(BIN)/sphinx-build -W --keep-going -b html docs docs/_build/html
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache

@@ -5,7 +5,10 @@ Build: ``make docs`` (``sphinx-build -W --keep-going -b html docs docs/_build/ht
 
 from __future__ import annotations
 
+import os
+import re
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -32,13 +35,24 @@ extensions = [
 if shutil.which("latex") and shutil.which("dvipng"):
     extensions.append("sphinx.ext.imgmath")
     imgmath_image_format = "png"
-    imgmath_font_size = 15
-    imgmath_latex_preamble = r"\usepackage{amsmath}\usepackage{amssymb}"
+    imgmath_font_size = 12
+    imgmath_dvipng_args = ["-gamma", "1.5", "-D", "120", "-bg", "Transparent"]
+    # texlive-latex-base and -recommended suffice: _tex/ holds a stand-in for anyfontsize
+    # (texlive-latex-extra), used only when the real package is not installed
+    if (
+        subprocess.run(
+            ["kpsewhich", "anyfontsize.sty"], capture_output=True, text=True, check=False
+        ).stdout.strip()
+        == ""
+    ):
+        os.environ["TEXINPUTS"] = f"{Path(__file__).resolve().parent / '_tex'}:" + os.environ.get(
+            "TEXINPUTS", ""
+        )
 else:
     extensions.append("sphinx.ext.mathjax")
 
 source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb"}
-exclude_patterns = ["_build", "img/*.md", "**.ipynb_checkpoints"]
+exclude_patterns = ["_build", "_tex", "img/*.md", "**.ipynb_checkpoints"]
 root_doc = "index"
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
@@ -75,5 +89,19 @@ def _require_docstring(app, what, name, obj, options, lines):
             )
 
 
+_CODE = re.compile(r"(``.+?``|`[^`]+`)")
+
+
+def _escape_bars(app, what, name, obj, options, lines):
+    """Docstrings write absolute values as ``|x|``; outside code, reST would read a substitution."""
+    for k, line in enumerate(lines):
+        if "|" in line and not line.lstrip().startswith(("|", "+-", "+=")):
+            parts = _CODE.split(line)
+            lines[k] = "".join(
+                p if j % 2 else re.sub(r"(?<!\\)\|", r"\\|", p) for j, p in enumerate(parts)
+            )
+
+
 def setup(app):
     app.connect("autodoc-process-docstring", _require_docstring)
+    app.connect("autodoc-process-docstring", _escape_bars)
