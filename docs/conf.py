@@ -69,6 +69,7 @@ autodoc_default_options = {"members": True, "undoc-members": True}
 napoleon_google_docstring = False
 napoleon_numpy_docstring = True
 napoleon_use_rtype = False
+napoleon_use_ivar = True  # "Attributes" as fields: no duplicate of a documented dataclass field
 
 html_theme = "furo"
 html_title = f"resilient-dsc {release}"
