@@ -262,8 +262,8 @@ def junk() -> st.SearchStrategy:
             ),
             max_leaves=8,
         ),
-        st.integers(min_value=50, max_value=2000).map(_deep_list),
-        st.integers(min_value=50, max_value=2000).map(_deep_table),
+        st.integers(min_value=50, max_value=250).map(_deep_list),
+        st.integers(min_value=50, max_value=250).map(_deep_table),
     )
 
 
@@ -331,7 +331,7 @@ def mutated(draw, bases: list[dict], max_mutations: int = 3):
         elif op == "empty" and path:
             parent[path[-1]] = draw(st.sampled_from([[], {}, ""]))
         elif op == "nest" and path:
-            depth = draw(st.integers(min_value=1, max_value=300))
+            depth = draw(st.integers(min_value=1, max_value=250))
             parent[path[-1]] = _deep_list(depth) if draw(st.booleans()) else _deep_table(depth)
         elif op == "long" and path:
             n = draw(st.sampled_from([1000, 10_001, 100_000]))

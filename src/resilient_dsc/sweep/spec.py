@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ..scenarios.schema import CONTROLLER_TYPES
+from ..scenarios.schema import CONTROLLER_TYPES, one_line
 
 #: plain axes: name -> one-line meaning (used in messages and docs)
 AXES: dict[str, str] = {
@@ -185,8 +185,8 @@ def spec_from_dict(
 ) -> SweepSpec:
     """Validate a parsed spec table (the TOML layout) into a :class:`SweepSpec`."""
 
-    def fail(fld: str, msg: str):
-        raise InputError(f"{source}: {fld}: {msg}")
+    def fail(fld: str, msg: str):  # one line whatever the keys hold (newlines, very long)
+        raise InputError(f"{source}: {one_line(fld, 120)}: {one_line(msg)}")
 
     if not isinstance(data, Mapping):
         fail("file", "top level must be a table")
@@ -307,7 +307,10 @@ def _controllers(value, fail) -> tuple[str, ...]:
 def _number(value, fld: str, fail) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         fail(fld, f"expected a number, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond the float range (TOML allows any length)
+        fail(fld, f"must be finite, got an integer of {len(str(abs(value)))} digits")
     if not math.isfinite(v):
         fail(fld, f"must be finite, got {v}")
     return v
@@ -333,7 +336,7 @@ def _count(value, fld: str, fail, *, lo: int) -> int:
 def _axis_name(name: str, fld: str, fail) -> str:
     if name in AXES:
         return name
-    m = _GAIN_AXIS.match(name)
+    m = _GAIN_AXIS.fullmatch(name)  # fullmatch: "$" would accept a trailing newline
     if m:
         fieldname, index = m.group(1), m.group(2)
         if fieldname not in GAIN_FIELDS:
@@ -383,6 +386,8 @@ def _grid_axis(name: str, table, fail) -> GridAxis:
         start = _number(table["start"], f"{fld}.start", fail)
         stop = _number(table["stop"], f"{fld}.stop", fail)
         num = _count(table["num"], f"{fld}.num", fail, lo=1)
+        if num > MAX_RUNS:  # checked before numpy allocates num values
+            fail(f"{fld}.num", f"{num} values exceed the limit of {MAX_RUNS} runs")
         scale = table.get("scale", "linear")
         if scale not in ("linear", "log"):
             fail(f"{fld}.scale", f"must be 'linear' or 'log', got {scale!r}")
@@ -393,6 +398,8 @@ def _grid_axis(name: str, table, fail) -> GridAxis:
         if scale == "log" and not start > 0:
             fail(f"{fld}.start", f"a log scale needs start > 0, got {start}")
         values = _spaced(start, stop, num, scale)
+        if not all(math.isfinite(v) for v in values):
+            fail(fld, f"the spacing from {start} to {stop} overflows: use a smaller range")
     else:
         fail(fld, f"must have keys start, stop, num (optional scale) or values; got {sorted(keys)}")
     for j, v in enumerate(values, 1):
@@ -406,11 +413,12 @@ def _spaced(start: float, stop: float, num: int, scale: str) -> tuple[float, ...
 
     if num == 1:
         return (start,)
-    if scale == "log":
-        vals = np.logspace(math.log10(start), math.log10(stop), num)
-        vals[0], vals[-1] = start, stop
-    else:
-        vals = np.linspace(start, stop, num)
+    with np.errstate(over="ignore", invalid="ignore"):  # non-finite spacing: refused by caller
+        if scale == "log":
+            vals = np.logspace(math.log10(start), math.log10(stop), num)
+            vals[0], vals[-1] = start, stop
+        else:
+            vals = np.linspace(start, stop, num)
     # 12 significant digits: 0.39999999999999997 from linspace is the 0.4 the user meant
     return tuple(float(f"{v:.12g}") for v in vals)
 
