@@ -44,7 +44,8 @@ def test_code_examples_run(page, tmp_path, monkeypatch):
     globs: dict = {"__name__": "__docs__"}
     for line, block in _pycon_blocks(page):
         test = parser.get_doctest(block, globs, f"{page.name}:{line}", str(page), line)
-        runner.run(test, out=sys.stdout.write)
+        runner.run(test, out=sys.stdout.write, clear_globs=False)
+        globs.update(test.globs)  # DocTest works on a copy; later blocks see earlier names
     result = runner.summarize(verbose=False)
     assert result.attempted > 0
     assert result.failed == 0, f"{result.failed} example(s) of {page.name} failed (see stdout)"
