@@ -355,7 +355,7 @@ def mutated_bytes(draw, texts: list[bytes]):
     data = bytearray(draw(st.sampled_from(texts)))
     for _ in range(draw(st.integers(min_value=1, max_value=8))):
         pos = draw(st.integers(min_value=0, max_value=max(len(data) - 1, 0)))
-        op = draw(st.sampled_from(["flip", "insert", "delete", "cut"]))
+        op = draw(st.sampled_from(["flip", "insert", "delete", "cut", "deep"]))
         if op == "flip" and data:
             data[pos] = draw(st.integers(min_value=0, max_value=255))
         elif op == "insert":
@@ -369,6 +369,9 @@ def mutated_bytes(draw, texts: list[bytes]):
             del data[pos : pos + draw(st.integers(min_value=1, max_value=20))]
         elif op == "cut":
             del data[pos:]
+        elif op == "deep":  # nested arrays / inline tables (tomllib recurses into them)
+            n = draw(st.sampled_from([10, 300, 5000]))
+            data[pos:pos] = draw(st.sampled_from([b"[", b"{a="])) * n
     return bytes(data)
 
 

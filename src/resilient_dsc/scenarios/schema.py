@@ -144,6 +144,8 @@ def load_toml(path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(src, "toml", f"not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses into nested arrays/inline tables
+        raise ScenarioError(src, "toml", "arrays or tables nested too deeply") from None
     return scenario_from_dict(data, source=src, default_name=path.stem)
 
 

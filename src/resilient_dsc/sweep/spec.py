@@ -163,6 +163,8 @@ def load_spec(path: str | Path) -> SweepSpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{src}: toml: not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses into nested arrays/inline tables
+        raise InputError(f"{src}: toml: arrays or tables nested too deeply") from None
     spec = spec_from_dict(data, source=src, default_name=path.stem)
     return _relative_scenario(spec, path)
 
