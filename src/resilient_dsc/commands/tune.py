@@ -1,0 +1,99 @@
+"""``resilient-dsc tune SPEC.toml --out DIR``: robust gain tuning, resumable."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ._args import positive_int
+
+NAME = "tune"
+HELP = "tune controller gains over an uncertainty set (Optuna); validate; write tuned.toml"
+ORDER = 45
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("spec", type=Path, help="tuning spec (.toml), e.g. tuning/example2.toml")
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="output folder (study.journal, report.md/json, figures, tuned.toml); rerun to resume",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="existing dask.distributed scheduler, e.g. tcp://127.0.0.1:8786 "
+        "(default: a LocalCluster on this machine)",
+    )
+    p.add_argument(
+        "--workers",
+        type=positive_int,
+        default=2,
+        help="LocalCluster worker processes, 1 thread each (default 2)",
+    )
+    p.add_argument(
+        "--in-process",
+        action="store_true",
+        help="no Dask: each round of trials is one compiled batch over all cores",
+    )
+    p.add_argument(
+        "--trials", type=positive_int, help="trials to reach (overrides the spec; resumes)"
+    )
+    p.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="rerun exactly the failed trials (evaluation errors, integrator failures) first",
+    )
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def main(args: argparse.Namespace) -> int:
+    from ..errors import InputError
+    from ..tune import load_tune_spec, tune
+
+    if args.scheduler is not None and not args.scheduler.startswith(
+        ("tcp://", "tls://", "inproc://", "ucx://")
+    ):
+        raise InputError(
+            f"--scheduler: expected an address like tcp://host:port, got {args.scheduler!r}"
+        )
+    if args.scheduler is not None and args.in_process:
+        raise InputError("--in-process: cannot be combined with --scheduler")
+    spec = load_tune_spec(args.spec)
+    res = tune(
+        spec,
+        out=args.out,
+        scheduler=args.scheduler,
+        workers=None if args.in_process or args.scheduler else args.workers,
+        trials=args.trials,
+        retry_failed=args.retry_failed,
+        progress=not args.quiet,
+        plots=not args.no_plots,
+    )
+    r = res.report
+    print(
+        f"{res.trials} trials ({res.feasible} feasible) in {args.out}; search "
+        f"{r['search_wall_s']:.1f} s in total"
+    )
+    if r.get("chosen") is None:
+        print(r.get("note", "no feasible trial"))
+    else:
+        params = ", ".join(f"{k} = {v:.4g}" for k, v in r["chosen"]["params"].items())
+        print(f"chosen trial #{r['chosen']['trial']}: {params}")
+    for row in r.get("validation", []):
+        print(
+            f"  {row['gains']:16s} not stable {row['not_stable']}/{row['runs']}, worst bound "
+            f"{_g(row['worst_ultimate_bound'])}, worst peak |u| {_g(row['worst_max_abs_u'])}, "
+            f"mean IAE {_g(row['mean_iae_x1'])}"
+        )
+    if res.tuned_path is not None:
+        print(f"wrote {res.tuned_path} (check it: resilient-dsc check {res.tuned_path})")
+    sys.stdout.flush()
+    return 0
+
+
+def _g(v) -> str:
+    return "-" if v is None else f"{v:.4g}"

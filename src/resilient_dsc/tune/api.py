@@ -1,0 +1,277 @@
+"""``tune(spec, out=...)``: search, validate, report; resumable (see :mod:`.study`)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import sys
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from ..control import GainError
+from ..errors import InputError
+from ..sweep.run import load_base
+from . import study as st
+from .evaluate import make_setup, run_jobs
+from .objective import constraints, objectives, summarize
+from .space import base_gains, check_space, distributions, gain_table, gains_of, own_params
+from .spec import TuneSpec, load_tune_spec, tune_spec_from_dict
+from .training import training_draws, validation_draws, variation
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """What :func:`tune` leaves in ``out``: the chosen gains, their validation, the files."""
+
+    out: Path
+    spec: TuneSpec
+    params: dict[str, float] | None  #: the chosen trial's parameters (None: no feasible trial)
+    gains: list | None  #: per-subsystem gains of the chosen trial
+    trials: int  #: trials that count (complete + failed)
+    feasible: int  #: complete trials meeting every constraint on the training set
+    validation: list[dict]  #: rows of the validation table (tuned, own, suggest, Pareto)
+    report: dict  #: the content of report.json
+    tuned_path: Path | None  #: DIR/tuned.toml
+
+
+def as_spec(spec: TuneSpec | Mapping | str | Path) -> TuneSpec:
+    if isinstance(spec, TuneSpec):
+        return spec
+    if isinstance(spec, Mapping):
+        return tune_spec_from_dict(spec)
+    return load_tune_spec(spec)
+
+
+def _client(client, scheduler, workers):
+    if client is not None:
+        return contextlib.nullcontext(client)
+    if scheduler is not None:
+        from ..sweep.execute import connect
+
+        return connect(scheduler)
+    if workers:
+        from ..sweep.execute import local_cluster
+
+        return local_cluster(int(workers))
+    return contextlib.nullcontext(None)
+
+
+def tune(
+    spec: TuneSpec | Mapping | str | Path,
+    *,
+    out: str | Path,
+    client=None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    trials: int | None = None,
+    retry_failed: bool = False,
+    progress: bool = True,
+    plots: bool = True,
+    validate: bool = True,
+) -> TuneResult:
+    """Tune the free gains of ``spec`` over its training set; validate; write ``out``.
+
+    Parameters
+    ----------
+    spec : TuneSpec, dict (the TOML layout) or path of a spec ``.toml``
+    out : folder of the study (``study.journal``), report and figures; rerun to resume
+    client : a ``distributed.Client``: every trial is one task
+    scheduler : address of a Dask scheduler (used when ``client`` is None)
+    workers : start a LocalCluster of this many single-threaded workers (when neither
+        ``client`` nor ``scheduler``); None: no Dask, one compiled batch over all cores
+    trials : override ``spec.trials`` (more trials continue the same study)
+    retry_failed : rerun the failed trials (evaluation errors, integrator failures) first
+    progress : a tqdm bar on stderr (trials done / total, best so far, ETA)
+    plots : write pareto.png, convergence.png, trajectories.png
+    validate : run the validation set and write tuned.toml and the report
+    """
+    spec = as_spec(spec)
+    if trials is not None:
+        if int(trials) < 1:
+            raise InputError(f"--trials: must be >= 1, got {trials}")
+        spec = replace(spec, trials=int(trials))
+    out = Path(out)
+    setup = make_setup(spec.scenario, spec.controller, 1.0, spec.stable_bound, spec.solver.kwargs())
+    scenario = load_base(setup.ref)
+    horizon = spec.horizon if spec.horizon is not None else scenario.horizon
+    setup = replace(setup, horizon=float(horizon))
+    base = base_gains(spec, scenario)
+    check_space(spec, base)
+    N = scenario.N
+    train = [variation(d, N) for d in training_draws(spec, N)]
+    val_draws = validation_draws(spec, N) if validate else []
+    dists = distributions(spec, N)
+    fingerprint = _fingerprint(spec, setup)
+
+    study = st.open_study(spec, out, fingerprint)
+    requeued = st.recover(study)
+    retried = st.retry_failed(study) if retry_failed else []
+    if not study.get_trials(deepcopy=False):
+        own = own_params(spec, base)
+        if own is not None:
+            study.enqueue_trial(own, user_attrs={"own_gains": True})
+
+    def evaluate(trials_: list) -> list:
+        results: list[Any] = [None] * len(trials_)
+        jobs, where = [], []
+        for j, t in enumerate(trials_):
+            try:
+                gains = gains_of(spec, base, t.params)
+            except GainError as exc:
+                results[j] = f"gains: {exc.field}: {exc.message}"
+                continue
+            jobs.append((gain_table(gains), train))
+            where.append(j)
+        for j, rows in zip(where, run_jobs(setup, jobs, cl), strict=True):
+            results[j] = rows if isinstance(rows, str) else _trial_result(spec, rows)
+        return results
+
+    started = time.perf_counter()
+    done0 = len(st.counted(study))
+    with _client(client, scheduler, workers) as cl:
+        n_workers = _n_workers(cl)
+        bar = _bar(spec, study, progress)
+        try:
+            st.optimise(spec, study, dists, evaluate, on_told=bar.update_trial)
+        except KeyboardInterrupt:
+            bar.close()
+            done = len(st.counted(study))
+            print(
+                f"interrupted: {done} trial(s) kept in {out / st.JOURNAL}; rerun the same "
+                "command to resume",
+                file=sys.stderr,
+            )
+            raise
+        bar.close()
+        search_s = time.perf_counter() - started
+        session = {
+            "trials_run": len(st.counted(study)) - done0,
+            "wall_s": round(search_s, 3),
+            "workers": n_workers,
+            "requeued": requeued,
+            "retried": retried,
+        }
+        sessions = list(study.user_attrs.get("sessions", [])) + [session]
+        study.set_user_attr("sessions", sessions)
+        from .report import write_outputs
+
+        report = write_outputs(
+            spec=spec,
+            out=out,
+            study=study,
+            scenario=scenario,
+            base=base,
+            setup=setup,
+            train=train,
+            val_draws=val_draws,
+            client=cl,
+            plots=plots,
+            validate=validate,
+            progress=progress,
+        )
+    return TuneResult(
+        out=out,
+        spec=spec,
+        params=report.get("chosen", {}).get("params"),
+        gains=report.pop("_gains", None),
+        trials=report["trials"]["counted"],
+        feasible=report["trials"]["feasible"],
+        validation=report.get("validation", []),
+        report=report,
+        tuned_path=out / "tuned.toml" if (out / "tuned.toml").exists() else None,
+    )
+
+
+def _fingerprint(spec: TuneSpec, setup) -> str:
+    """The spec's fingerprint plus the scenario text (a changed scenario is another study)."""
+    import hashlib
+
+    text = setup.ref.text if setup.ref.text is not None else setup.ref.label
+    h = hashlib.sha256((spec.fingerprint() + text).encode()).hexdigest()
+    return h[:16]
+
+
+def _trial_result(spec: TuneSpec, rows: list[dict]):
+    """(values, constraints, attrs) of one trial, or an error string if runs failed."""
+    failed = [r for r in rows if r["status"] == "failed"]
+    if failed:
+        return (
+            f"{len(failed)} of {len(rows)} training runs: the integrator failed "
+            f"(first: {failed[0]['message']})"
+        )
+    s = summarize(rows)
+    attrs = {k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in s.items()}
+    attrs["nfev"] = int(sum(r["nfev"] for r in rows))
+    return objectives(rows, spec), constraints(rows, spec), attrs
+
+
+def _n_workers(client) -> int:
+    if client is None:
+        import numba
+
+        return int(numba.get_num_threads())
+    from ..sweep.execute import n_workers_of
+
+    return n_workers_of(client)
+
+
+class _Bar:
+    """tqdm on stderr: trials done / total, best feasible value so far, ETA."""
+
+    def __init__(self, spec: TuneSpec, study, enabled: bool):
+        self.spec = spec
+        done = st.counted(study)
+        self.best = _best_value(spec, done)
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=spec.trials,
+                initial=min(len(done), spec.trials),
+                desc=f"tune {spec.name}",
+                unit="trial",
+                file=sys.stderr,
+                dynamic_ncols=True,
+            )
+            self._postfix()
+
+    def _postfix(self):
+        if self.bar is not None:
+            text = "no feasible trial yet" if self.best is None else f"{self.best:.4g}"
+            self.bar.set_postfix_str(f"best {text}")
+
+    def update_trial(self, trial) -> None:
+        if st.is_done(trial) and st.feasible(trial) and trial.user_attrs.get("objective"):
+            v = trial.user_attrs["objective"][0]
+            if self.best is None or v < self.best:
+                self.best = v
+        if self.bar is not None:
+            self.bar.update(1)
+            self._postfix()
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _best_value(spec: TuneSpec, trials) -> float | None:
+    vals = [
+        t.user_attrs["objective"][0]
+        for t in trials
+        if t.user_attrs.get("objective") is not None and st.feasible(t)
+    ]
+    return min(vals) if vals else None
+
+
+def _bar(spec, study, enabled) -> _Bar:
+    return _Bar(spec, study, enabled)
+
+
+def read_report(out: str | Path) -> dict:
+    """The report.json of a finished tuning folder."""
+    return json.loads((Path(out) / "report.json").read_text(encoding="utf-8"))

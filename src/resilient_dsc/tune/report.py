@@ -1,0 +1,327 @@
+"""After the search: choose, validate, write ``tuned.toml``, ``report.json``/``report.md`` and
+the figures (``pareto.png``, ``convergence.png``, ``trajectories.png``)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from . import study as st
+from .evaluate import RunSetup, run_jobs
+from .objective import summarize
+from .space import gain_table, gains_of, param_names
+from .spec import TuneSpec
+from .training import variation
+from .validate import nominal_probe, run_candidates, suggested_gains, table_row
+
+MAX_PARETO = 8  #: Pareto points validated (spread along the front)
+_LABEL = {"tuned": "tuned", "own": "scenario's own", "suggest": "check --suggest"}
+
+
+def write_outputs(
+    *,
+    spec: TuneSpec,
+    out: Path,
+    study,
+    scenario,
+    base,
+    setup: RunSetup,
+    train,
+    val_draws,
+    client,
+    plots: bool,
+    validate: bool,
+    progress: bool,
+) -> dict:
+    """Everything after the search; returns the report dict (``_gains``: the chosen gains)."""
+    say = (lambda m: print(m, file=sys.stderr)) if progress else (lambda m: None)
+    trials = st.counted(study)
+    complete = [t for t in trials if t.user_attrs.get("objective") is not None]
+    feas = [t for t in complete if st.feasible(t)]
+    best = st.best_trials(spec, trials)
+    chosen = _choose(spec, best)
+    sessions = study.user_attrs.get("sessions", [])
+    report: dict = {
+        "name": spec.name,
+        "scenario": spec.scenario,
+        "controller": spec.controller,
+        "sampler": spec.sampler,
+        "batch": spec.batch,
+        "objectives": list(spec.objective_names),
+        "risk": spec.risk_label,
+        "stable_bound": spec.stable_bound,
+        "max_abs_u": spec.max_abs_u,
+        "training": {
+            "samples": spec.samples,
+            "seed": spec.training_seed,
+            "solver": spec.solver.kwargs(),
+        },
+        "trials": {
+            "counted": len(trials),
+            "complete": len(complete),
+            "feasible": len(feas),
+            "failed": len(trials) - len(complete),
+            "target": spec.trials,
+        },
+        "sessions": sessions,
+        "search_wall_s": round(sum(s.get("wall_s", 0.0) for s in sessions), 3),
+        "files": [st.JOURNAL],
+    }
+    # the scenario's own gains on the training set (marked in pareto.png)
+    own_train = run_jobs(setup, [(gain_table(base), train)], client)[0]
+    ok = not isinstance(own_train, str)
+    report["own_training"] = _clean(summarize(own_train)) if ok else None
+    if chosen is None:
+        report["chosen"] = None
+        report["note"] = (
+            "no trial met every constraint on the training set; the Pareto front of the "
+            "complete trials is in pareto.png"
+        )
+    else:
+        report["chosen"] = {
+            "trial": chosen.number,
+            "params": dict(chosen.params),
+            "objective": chosen.user_attrs["objective"],
+            "training": _clean(
+                {
+                    k: v
+                    for k, v in chosen.user_attrs.items()
+                    if k not in ("objective", "constraints")
+                }
+            ),
+        }
+    gains = gains_of(spec, base, chosen.params) if chosen is not None else None
+    report["_gains"] = gains
+    if gains is not None:
+        report["chosen"]["gains"] = gain_table(gains)
+    val_rows: dict[str, list[dict]] = {}
+    if validate:
+        t0 = time.perf_counter()
+        N = scenario.N
+        vset = [variation(d, N) for d in val_draws]
+        vsetup = replace(setup, solver=tuple(sorted(spec.validation_solver.kwargs().items())))
+        cands: dict[str, list] = {}
+        if gains is not None:
+            cands["tuned"] = gains
+        cands["own"] = base
+        sugg_note = None
+        if spec.controller in ("proposed", "nonadaptive"):
+            say("tune: check --suggest gains ...")
+            umax = _nominal_u(vsetup, base, client)
+            sugg, sugg_note = suggested_gains(scenario, base, umax)
+            if sugg is not None:
+                why = nominal_probe(vsetup, sugg, client)
+                if why is None:
+                    cands["suggest"] = sugg
+                else:
+                    sugg_note = f"not validated: {why}"
+                    report["suggest_gains"] = gain_table(sugg)
+        else:
+            sugg_note = "check --suggest concerns the proposed controller only"
+        report["suggest_note"] = sugg_note
+        if spec.pareto:
+            for t in _spread(best, MAX_PARETO):
+                if chosen is None or t.number != chosen.number:
+                    cands[f"pareto #{t.number}"] = gains_of(spec, base, t.params)
+        say(f"tune: validating {len(cands)} gain set(s) on {len(vset)} held-out profiles ...")
+        val_rows = run_candidates(vsetup, cands, vset, client)
+        report["validation"] = [table_row(_LABEL.get(k, k), rows) for k, rows in val_rows.items()]
+        report["validation_set"] = {
+            "samples": spec.validation_samples,
+            "seed": spec.validation_seed,
+            "disjoint_from_training": True,
+            "solver": spec.validation_solver.kwargs() or "the scenario's own",
+        }
+        report["validation_wall_s"] = round(time.perf_counter() - t0, 3)
+        if "tuned" in val_rows:
+            report["targets"] = _targets(spec, val_rows)
+            tuned_path = _write_tuned(spec, scenario, gains, out, report)
+            report["files"].append(tuned_path.name)
+    if plots:
+        from .figures import convergence_figure, pareto_figure, trajectories_figure
+
+        pareto_figure(spec, complete, best, chosen, report).savefig(out / "pareto.png", dpi=110)
+        convergence_figure(spec, trials).savefig(out / "convergence.png", dpi=110)
+        report["files"] += ["pareto.png", "convergence.png"]
+        if "tuned" in val_rows:
+            k = _worst_profile(spec, val_rows["tuned"])
+            fig = trajectories_figure(
+                scenario, base, gains, variation(val_draws[k], scenario.N), val_draws[k], vsetup
+            )
+            fig.savefig(out / "trajectories.png", dpi=110)
+            report["trajectories_profile"] = {"index": k + 1, **val_draws[k]}
+            report["files"].append("trajectories.png")
+    report["files"] += ["report.json", "report.md"]
+    public = {k: v for k, v in report.items() if not k.startswith("_")}
+    _atomic_text(out / "report.json", json.dumps(public, indent=2, allow_nan=False) + "\n")
+    _atomic_text(out / "report.md", markdown(spec, public))
+    return report
+
+
+# ----------------------------------------------------------------------------- choosing
+def _choose(spec: TuneSpec, best: list):
+    """Single objective: the best trial; Pareto: the point nearest the ideal (normalised)."""
+    if not best:
+        return None
+    if not spec.pareto or len(best) == 1:
+        return best[0]
+    vals = np.array([t.user_attrs["objective"] for t in best], dtype=float)
+    lo, hi = vals.min(axis=0), vals.max(axis=0)
+    norm = (vals - lo) / np.where(hi > lo, hi - lo, 1.0)
+    return best[int(np.argmin(np.linalg.norm(norm, axis=1)))]
+
+
+def _spread(front: list, k: int) -> list:
+    if len(front) <= k:
+        return front
+    order = sorted(front, key=lambda t: t.user_attrs["objective"][0])
+    idx = np.unique(np.round(np.linspace(0, len(order) - 1, k)).astype(int))
+    return [order[i] for i in idx]
+
+
+def _nominal_u(setup: RunSetup, base, client) -> list[float]:
+    """Peak |u_i| per subsystem of the scenario's own gains on its own profile (A2 box)."""
+    from ..sim.batch import simulate_batch
+    from ..sweep.run import load_base
+
+    run = simulate_batch(
+        load_base(setup.ref),
+        [{}],
+        controller=setup.controller,
+        horizon=setup.horizon,
+        **dict(setup.solver),
+    )[0]
+    return [float(s["max_abs_u"]) for s in run["subsystems"]]
+
+
+def _worst_profile(spec: TuneSpec, rows: list[dict]) -> int:
+    """Index of the validation profile worst for the tuned gains (per-run objective)."""
+
+    def cost(r):
+        if r["status"] not in ("stable", "unstable"):
+            return math.inf
+        return sum(w * float(r[m]) for m, w in spec.minimize)
+
+    return int(np.argmax([cost(r) for r in rows]))
+
+
+def _targets(spec: TuneSpec, rows: dict[str, list[dict]]) -> dict:
+    t, o = table_row("tuned", rows["tuned"]), table_row("own", rows["own"])
+    ratio = None
+    if t["worst_max_abs_u"] and o["worst_max_abs_u"]:
+        ratio = o["worst_max_abs_u"] / t["worst_max_abs_u"]
+    ub = t["worst_ultimate_bound"]
+    return {
+        "zero_not_stable": t["not_stable"] == 0,
+        "worst_ultimate_bound_below_stable_bound": ub is not None and ub <= spec.stable_bound,
+        "peak_u_reduction_vs_own": ratio,
+        "peak_u_reduction_at_least_5x": ratio is not None and ratio >= 5.0,
+    }
+
+
+def _write_tuned(spec: TuneSpec, scenario, gains, out: Path, report: dict) -> Path:
+    from ..design import write_scenario
+
+    tuned = scenario.with_gains(gains).replace(
+        name=f"{scenario.name}-tuned",
+        description=f"{scenario.name} with gains tuned by resilient-dsc tune ({spec.name})",
+    )
+    ch = report["chosen"]
+    header = (
+        f"Tuned by: resilient-dsc tune (spec {spec.name}, trial {ch['trial']}, sampler "
+        f"{spec.sampler}, {spec.samples} training profiles, risk {spec.risk_label})\n"
+        f"Validation and comparison: report.md in this folder"
+    )
+    path = out / "tuned.toml"
+    tmp = out / "tuned.toml.tmp"
+    write_scenario(tuned, tmp, header)
+    tmp.replace(path)
+    return path
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
+def _clean(d: dict) -> dict:
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+# ----------------------------------------------------------------------------- markdown
+def _g(v, digits: int = 4) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, int):
+        return str(v)
+    return f"{v:.{digits}g}"
+
+
+def markdown(spec: TuneSpec, r: dict) -> str:
+    """report.md: setup, chosen gains, the validation table, targets, files."""
+    lines = [
+        f"# Tuning report: {spec.name}",
+        "",
+        f"Scenario `{spec.scenario}`, controller `{spec.controller}`, sampler `{spec.sampler}` "
+        f"(batch {spec.batch}), objective {', '.join(r['objectives'])} with risk "
+        f"`{r['risk']}`, constraints: every training run stable (ultimate bound < "
+        f"{spec.stable_bound:g})"
+        + (f", peak |u| <= {spec.max_abs_u:g}" if spec.max_abs_u else "")
+        + ".",
+        "",
+        f"Trials: {r['trials']['counted']} of {r['trials']['target']} "
+        f"({r['trials']['feasible']} feasible, {r['trials']['failed']} failed); "
+        f"search wall time {r['search_wall_s']:.1f} s over {len(r['sessions'])} session(s); "
+        f"{spec.samples} training profiles (seed {spec.training_seed}).",
+        "",
+    ]
+    ch = r.get("chosen")
+    if ch is None:
+        lines += [f"**{r.get('note')}**", ""]
+    else:
+        params = ", ".join(f"{k} = {v:.4g}" for k, v in ch["params"].items())
+        lines += [f"Chosen trial #{ch['trial']}: {params}.", ""]
+    if "validation" in r:
+        vs = r["validation_set"]
+        lines += [
+            f"## Validation ({vs['samples']} held-out profiles, seed {vs['seed']}, solver "
+            f"{vs['solver']})",
+            "",
+            "| gains | not stable | worst ultimate bound | mean ultimate bound | worst peak abs(u) "
+            "| mean peak abs(u) | worst IAE x1 | mean IAE x1 | worst settling (s) |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for row in r["validation"]:
+            lines.append(
+                f"| {row['gains']} | {row['not_stable']} of {row['runs']} | "
+                f"{_g(row['worst_ultimate_bound'])} | {_g(row['mean_ultimate_bound'])} | "
+                f"{_g(row['worst_max_abs_u'])} | {_g(row['mean_max_abs_u'])} | "
+                f"{_g(row['worst_iae_x1'])} | {_g(row['mean_iae_x1'])} | "
+                f"{_g(row['worst_settling_time'])} |"
+            )
+        lines += ["", f"check --suggest: {r.get('suggest_note')}", ""]
+        if "targets" in r:
+            t = r["targets"]
+            lines += [
+                "Targets: 0 runs not stable: "
+                f"{'yes' if t['zero_not_stable'] else 'no'}; worst ultimate bound <= "
+                f"{spec.stable_bound:g}: "
+                f"{'yes' if t['worst_ultimate_bound_below_stable_bound'] else 'no'}; worst peak "
+                f"abs(u) {_g(t['peak_u_reduction_vs_own'], 3)}x lower than the scenario's own "
+                "gains.",
+                "",
+            ]
+        lines += [f"Validation wall time {r['validation_wall_s']:.1f} s.", ""]
+    lines += ["Files: " + ", ".join(f"`{f}`" for f in r["files"]), ""]
+    return "\n".join(lines)
+
+
+def param_label(spec: TuneSpec, N: int) -> list[str]:
+    return [n for n, _, _ in param_names(spec, N)]

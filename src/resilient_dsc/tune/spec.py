@@ -1,0 +1,473 @@
+"""Tuning specification: TOML data -> validated, frozen :class:`TuneSpec`.
+
+A spec names a scenario and controller, the gains to tune (``[free]``), the training
+uncertainty set (``[uncertainty]``, the axes and distributions of sweep specs), the
+objective and its risk measure, the constraints and a held-out ``[validation]`` set::
+
+    scenario = "example2"
+    controller = "proposed"
+    horizon = 20.0
+    trials = 300
+    seed = 1
+    [free]
+    per_subsystem = false
+    D = {low = 1.0, high = 10.0, log = true}
+    "alpha[1]" = {low = 1.0, high = 30.0, log = true}
+    [uncertainty]
+    samples = 32
+    phi_amplitude = {uniform = [0.0, 0.6]}
+    phi_frequency = {loguniform = [0.5, 20.0]}
+    [objective]
+    minimize = {max_abs_u = 1.0, iae_x1 = 10.0}
+    risk = "worst"
+    [constraints]
+    stable_bound = 0.05
+    [validation]
+    samples = 200
+    seed = 1000
+
+The file is data: it is read with :mod:`tomllib`, every field is checked, nothing is
+evaluated. Every problem raises :class:`~resilient_dsc.errors.InputError` reading
+``FILE: FIELD: what is wrong``. The ``[uncertainty]`` axes are validated by the sweep-spec
+reader (:func:`resilient_dsc.sweep.spec.spec_from_dict`), so both formats accept the same
+distributions and ranges.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+from ..scenarios.schema import CONTROLLER_TYPES
+from ..sweep.spec import AXES, GAIN_FIELDS, RandomAxis, spec_from_dict
+
+#: per-run metrics an objective or constraint may name (max over subsystems)
+METRICS: dict[str, str] = {
+    "max_abs_u": "peak |u_i(t)| over the run",
+    "iae_x1": "integral of |x_{i,1}(t)| over the run",
+    "ultimate_bound": "max |x_{i,1}(t)| over the last 5 s",
+    "settling_time": "last time |x_{i,1}| leaves the 0.02 band (horizon if never inside)",
+}
+SAMPLERS = ("tpe", "nsga2", "cmaes", "gp", "random")
+_METHODS = ("RK23", "RK45", "DOP853")
+_TOP = {
+    "name",
+    "scenario",
+    "controller",
+    "horizon",
+    "trials",
+    "seed",
+    "sampler",
+    "batch",
+    "method",
+    "rtol",
+    "atol",
+    "max_nfev",
+    "divergence_bound",
+    "free",
+    "uncertainty",
+    "objective",
+    "constraints",
+    "validation",
+}
+_GAIN = re.compile(r"^([A-Za-z]+)(?:\[(\d+)\])?$")
+MAX_TRIALS = 100_000
+MAX_SAMPLES = 100_000
+
+
+@dataclass(frozen=True)
+class FreeGain:
+    """One tuned gain: ``field`` (entry ``index``, 1-based; None: every entry) in [low, high]."""
+
+    name: str  #: as written, e.g. ``alpha[1]``
+    field: str
+    index: int | None
+    low: float
+    high: float
+    log: bool = False
+
+
+@dataclass(frozen=True)
+class Solver:
+    """Integrator settings of a phase (search or validation); None: the scenario's own."""
+
+    method: str | None = None
+    rtol: float | None = None
+    atol: float | None = None
+    max_nfev: int | None = None
+    divergence_bound: float | None = None
+
+    def kwargs(self) -> dict[str, Any]:
+        return {k: v for k, v in asdict(self).items() if v is not None}
+
+
+@dataclass(frozen=True)
+class TuneSpec:
+    """A validated tuning problem (see the module docstring for the layout)."""
+
+    name: str
+    scenario: str  #: shipped name or path of a scenario ``.toml``
+    controller: str
+    horizon: float | None
+    trials: int
+    seed: int
+    free: tuple[FreeGain, ...]
+    per_subsystem: bool
+    axes: tuple[RandomAxis, ...]  #: the uncertainty axes (sweep distributions)
+    samples: int  #: training profiles
+    training_seed: int
+    minimize: tuple[tuple[str, float], ...]  #: (metric, weight); several: see ``pareto``
+    pareto: bool  #: multi-objective: one objective per metric (a Pareto front)
+    risk: str  #: "worst" | "mean" | "cvar"
+    cvar_alpha: float | None
+    stable_bound: float
+    max_abs_u: float | None
+    validation_samples: int
+    validation_seed: int
+    sampler: str = "tpe"
+    batch: int = 8  #: trials asked together, evaluated in parallel, told in order
+    solver: Solver = Solver()
+    validation_solver: Solver = Solver()
+    source: str = "<dict>"
+
+    @property
+    def risk_label(self) -> str:
+        return f"cvar:{self.cvar_alpha:g}" if self.risk == "cvar" else self.risk
+
+    @property
+    def objective_names(self) -> tuple[str, ...]:
+        if self.pareto:
+            return tuple(m for m, _ in self.minimize)
+        return ("+".join(f"{w:g}*{m}" for m, w in self.minimize),)
+
+    def fingerprint(self) -> str:
+        """What must match to resume a study: everything but ``trials`` and validation."""
+        data = asdict(self)
+        for key in ("trials", "validation_samples", "validation_seed", "validation_solver"):
+            data.pop(key)
+        data.pop("source")
+        text = json.dumps(data, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def load_tune_spec(path: str | Path) -> TuneSpec:
+    """Read and validate a tuning spec file (TOML); a relative scenario path is relative to it."""
+    path = Path(path)
+    src = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{src}: file: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{src}: file: cannot be read: {exc}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{src}: toml: not valid TOML: {exc}") from None
+    spec = tune_spec_from_dict(data, source=src, default_name=path.stem)
+    from ..scenarios.registry import SHIPPED
+
+    s = spec.scenario
+    if s not in SHIPPED and not s.startswith("ring:") and not Path(s).is_absolute():
+        candidate = path.parent / s
+        if candidate.exists():
+            spec = replace(spec, scenario=str(candidate))
+    return spec
+
+
+def tune_spec_from_dict(
+    data: Mapping[str, Any], *, source: str = "<dict>", default_name: str = "tune"
+) -> TuneSpec:
+    """Validate a parsed spec table (the TOML layout) into a :class:`TuneSpec`."""
+
+    def fail(fld: str, msg: str):
+        raise InputError(f"{source}: {fld}: {msg}")
+
+    if not isinstance(data, Mapping):
+        fail("file", "top level must be a table")
+    for key in data:
+        if key not in _TOP:
+            fail(str(key), f"unknown field (known: {', '.join(sorted(_TOP))})")
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name.strip():
+        fail("name", f"must be a non-empty string, got {name!r}")
+    scenario = data.get("scenario")
+    if scenario is None:
+        fail("scenario", "missing: a shipped name (example1, example2) or a .toml path")
+    if not isinstance(scenario, str) or not scenario.strip():
+        fail("scenario", f"must be a non-empty string, got {scenario!r}")
+    controller = data.get("controller", "proposed")
+    if controller not in CONTROLLER_TYPES:
+        fail("controller", f"must be one of {', '.join(CONTROLLER_TYPES)}, got {controller!r}")
+    horizon = data.get("horizon")
+    if horizon is not None:
+        horizon = _positive(horizon, "horizon", fail)
+        if horizon <= 5.0:
+            fail("horizon", f"must exceed the 5 s ultimate-bound window, got {horizon}")
+    trials = _count(data.get("trials"), "trials", fail, lo=1, hi=MAX_TRIALS)
+    seed = _count(data.get("seed", 0), "seed", fail, lo=0)
+    sampler = data.get("sampler", "tpe")
+    if sampler not in SAMPLERS:
+        fail("sampler", f"must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
+    batch = _count(data.get("batch", 8), "batch", fail, lo=1, hi=1024)
+    solver = _solver(data, "", fail)
+
+    free, per_subsystem = _free(data.get("free"), controller, fail)
+    axes, samples, training_seed = _uncertainty(data.get("uncertainty"), seed, source, fail)
+    minimize, pareto, risk, alpha = _objective(data.get("objective"), fail)
+    stable_bound, max_abs_u = _constraints(data.get("constraints"), fail)
+    v_samples, v_seed, v_solver = _validation(data.get("validation", {}), training_seed, fail)
+    if sampler == "cmaes" and pareto:
+        fail("sampler", "cmaes is single-objective; use nsga2 or tpe for a Pareto front")
+    if sampler == "cmaes" and len(free) * (3 if per_subsystem else 1) < 2:
+        fail("sampler", "cmaes needs at least 2 free parameters")
+    return TuneSpec(
+        name=name.strip(),
+        scenario=scenario.strip(),
+        controller=controller,
+        horizon=horizon,
+        trials=trials,
+        seed=seed,
+        free=free,
+        per_subsystem=per_subsystem,
+        axes=axes,
+        samples=samples,
+        training_seed=training_seed,
+        minimize=minimize,
+        pareto=pareto,
+        risk=risk,
+        cvar_alpha=alpha,
+        stable_bound=stable_bound,
+        max_abs_u=max_abs_u,
+        validation_samples=v_samples,
+        validation_seed=v_seed,
+        sampler=sampler,
+        batch=batch,
+        solver=solver,
+        validation_solver=v_solver,
+        source=source,
+    )
+
+
+# ----------------------------------------------------------------------------- tables
+def _table(value, fld: str, fail, what: str) -> Mapping:
+    if value is None:
+        fail(fld, f"missing: a [{fld}] table ({what})")
+    if not isinstance(value, Mapping):
+        fail(fld, f"must be a table ({what})")
+    return value
+
+
+def _free(value, controller: str, fail) -> tuple[tuple[FreeGain, ...], bool]:
+    table = _table(value, "free", fail, "gain = {low = ..., high = ..., log = true}")
+    per = table.get("per_subsystem", False)
+    if not isinstance(per, bool):
+        fail("free.per_subsystem", f"must be true or false, got {per!r}")
+    out: list[FreeGain] = []
+    seen: set[tuple[str, int | None]] = set()
+    for key, bounds in table.items():
+        if key == "per_subsystem":
+            continue
+        fld = f"free.{key}"
+        m = _GAIN.match(str(key))
+        if not m or m.group(1) not in GAIN_FIELDS:
+            fail(fld, f"unknown gain (known: {', '.join(GAIN_FIELDS)}; vector entry: alpha[1])")
+        field, index = m.group(1), m.group(2)
+        owners, vector = GAIN_FIELDS[field]
+        if controller not in owners:
+            fail(fld, f"gain {field!r} belongs to {', '.join(owners)}, not {controller}")
+        if index is not None:
+            if not vector:
+                fail(fld, f"gain {field!r} is a scalar; write {field} without [j]")
+            if int(index) < 1:
+                fail(fld, "gain entries are 1-based: [1] is the first")
+        idx = None if index is None else int(index)
+        if (
+            (field, idx) in seen
+            or (field, None) in seen
+            or (idx is None and any(f == field for f, _ in seen))
+        ):
+            fail(fld, f"overlaps another entry of gain {field!r}")
+        seen.add((field, idx))
+        if not isinstance(bounds, Mapping):
+            fail(fld, "must be {low = ..., high = ..., log = true|false}")
+        extra = sorted(set(bounds) - {"low", "high", "log"})
+        if extra:
+            fail(f"{fld}.{extra[0]}", "unknown key (known: low, high, log)")
+        for k in ("low", "high"):
+            if k not in bounds:
+                fail(f"{fld}.{k}", "missing")
+        low = _number(bounds["low"], f"{fld}.low", fail)
+        high = _number(bounds["high"], f"{fld}.high", fail)
+        log = bounds.get("log", False)
+        if not isinstance(log, bool):
+            fail(f"{fld}.log", f"must be true or false, got {log!r}")
+        if not low > 0:
+            fail(f"{fld}.low", f"gains must be > 0, got {low}")
+        if not high > low:
+            fail(fld, f"needs low < high, got low = {low}, high = {high}")
+        out.append(FreeGain(str(key), field, idx, low, high, log))
+    if not out:
+        fail("free", "no gain to tune: add e.g. rho = {low = 0.1, high = 200.0, log = true}")
+    return tuple(out), per
+
+
+def _uncertainty(value, seed: int, source: str, fail):
+    table = _table(value, "uncertainty", fail, "samples and axis = {uniform = [lo, hi]}")
+    samples = _count(table.get("samples"), "uncertainty.samples", fail, lo=1, hi=MAX_SAMPLES)
+    t_seed = _count(table.get("seed", seed), "uncertainty.seed", fail, lo=0)
+    axes = {k: v for k, v in table.items() if k not in ("samples", "seed")}
+    for k in axes:
+        if k not in AXES:
+            fail(f"uncertainty.{k}", f"unknown axis (known: {', '.join(AXES)})")
+    if not axes:
+        fail("uncertainty", "no axis: add e.g. x0_scale = {uniform = [0.5, 1.5]}")
+    # the sweep reader validates axes and distributions; its fields read random.<axis>
+    try:
+        sweep = spec_from_dict(
+            {
+                "scenario": "tune",
+                "stable_bound": 1.0,
+                "random": {"samples": samples, "seed": t_seed, **axes},
+            },
+            source=source,
+        )
+    except InputError as exc:
+        raise InputError(_renamed(str(exc))) from None
+    return sweep.random, samples, t_seed
+
+
+def _renamed(message: str) -> str:
+    """A sweep-reader message with its ``random``/``grid`` field names as ``uncertainty``."""
+    return re.sub(r": (random|grid)(\.|:)", r": uncertainty\2", message, count=1)
+
+
+def _objective(value, fail):
+    table = _table(value, "objective", fail, 'minimize = {max_abs_u = 1.0} and risk = "worst"')
+    extra = sorted(set(table) - {"minimize", "risk"})
+    if extra:
+        fail(f"objective.{extra[0]}", "unknown key (known: minimize, risk)")
+    raw = table.get("minimize")
+    pareto = False
+    if isinstance(raw, str):
+        minimize = ((raw, 1.0),)
+    elif isinstance(raw, list):
+        if len(raw) < 2 or not all(isinstance(m, str) for m in raw):
+            fail("objective.minimize", "a list names 2+ metrics (a Pareto front)")
+        if len(set(raw)) != len(raw):
+            fail("objective.minimize", f"lists a metric twice: {raw}")
+        minimize, pareto = tuple((m, 1.0) for m in raw), True
+    elif isinstance(raw, Mapping) and raw:
+        minimize = tuple(
+            (str(m), _positive(w, f"objective.minimize.{m}", fail)) for m, w in raw.items()
+        )
+    else:
+        fail(
+            "objective.minimize",
+            "missing: a metric name, a table metric = weight, or a list of metrics (Pareto)",
+        )
+    for m, _ in minimize:
+        if m not in METRICS:
+            fail(f"objective.minimize.{m}", f"unknown metric (known: {', '.join(METRICS)})")
+    risk = table.get("risk", "worst")
+    alpha = None
+    if not isinstance(risk, str):
+        fail("objective.risk", f'must be "worst", "mean" or "cvar:ALPHA", got {risk!r}')
+    if risk.startswith("cvar:"):
+        try:
+            alpha = float(risk[5:])
+        except ValueError:
+            fail("objective.risk", f"cvar:ALPHA needs a number ALPHA, got {risk!r}")
+        if not 0 < alpha < 1:
+            fail("objective.risk", f"cvar:ALPHA needs 0 < ALPHA < 1, got {alpha}")
+        risk = "cvar"
+    elif risk not in ("worst", "mean"):
+        fail("objective.risk", f'must be "worst", "mean" or "cvar:ALPHA", got {risk!r}')
+    return minimize, pareto, risk, alpha
+
+
+def _constraints(value, fail):
+    table = _table(value, "constraints", fail, "stable_bound = 0.05, optional max_abs_u")
+    extra = sorted(set(table) - {"stable_bound", "max_abs_u"})
+    if extra:
+        fail(f"constraints.{extra[0]}", "unknown key (known: stable_bound, max_abs_u)")
+    if "stable_bound" not in table:
+        fail("constraints.stable_bound", "missing: every training run must end below it")
+    sb = _positive(table["stable_bound"], "constraints.stable_bound", fail)
+    mu = table.get("max_abs_u")
+    if mu is not None:
+        mu = _positive(mu, "constraints.max_abs_u", fail)
+    return sb, mu
+
+
+def _validation(value, training_seed: int, fail):
+    if not isinstance(value, Mapping):
+        fail("validation", "must be a table with samples and seed")
+    extra = sorted(set(value) - {"samples", "seed", "method", "rtol", "atol", "max_nfev"})
+    if extra:
+        fail(
+            f"validation.{extra[0]}",
+            "unknown key (known: samples, seed, method, rtol, atol, max_nfev)",
+        )
+    samples = _count(value.get("samples", 200), "validation.samples", fail, lo=1, hi=MAX_SAMPLES)
+    seed = _count(value.get("seed", training_seed + 1000), "validation.seed", fail, lo=0)
+    if seed == training_seed:
+        fail(
+            "validation.seed",
+            f"must differ from the training seed {training_seed}: the validation set is held out",
+        )
+    return samples, seed, _solver(value, "validation.", fail)
+
+
+def _solver(table: Mapping, prefix: str, fail) -> Solver:
+    method = table.get("method")
+    if method is not None and method not in _METHODS:
+        fail(f"{prefix}method", f"must be one of {', '.join(_METHODS)}, got {method!r}")
+    rtol = table.get("rtol")
+    atol = table.get("atol")
+    rtol = None if rtol is None else _positive(rtol, f"{prefix}rtol", fail)
+    atol = None if atol is None else _positive(atol, f"{prefix}atol", fail)
+    max_nfev = table.get("max_nfev")
+    if max_nfev is not None:
+        max_nfev = _count(max_nfev, f"{prefix}max_nfev", fail, lo=1)
+    bound = table.get("divergence_bound")
+    if bound is not None:
+        bound = _positive(bound, f"{prefix}divergence_bound", fail)
+    return Solver(method, rtol, atol, max_nfev, bound)
+
+
+# ----------------------------------------------------------------------------- scalars
+def _number(value, fld: str, fail) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        fail(fld, f"expected a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        fail(fld, f"must be finite, got {v}")
+    return v
+
+
+def _positive(value, fld: str, fail) -> float:
+    v = _number(value, fld, fail)
+    if not v > 0:
+        fail(fld, f"must be > 0, got {v}")
+    return v
+
+
+def _count(value, fld: str, fail, *, lo: int, hi: int | None = None) -> int:
+    if value is None:
+        fail(fld, "missing: an integer")
+    if isinstance(value, bool) or not isinstance(value, int):
+        fail(fld, f"expected an integer, got {value!r}")
+    if value < lo:
+        fail(fld, f"must be >= {lo}, got {value}")
+    if hi is not None and value > hi:
+        fail(fld, f"must be <= {hi}, got {value}")
+    return int(value)
