@@ -251,10 +251,15 @@ def new_figure(figsize: tuple[float, float] = FIGSIZE) -> Figure:
 
 
 def save_figure(fig: Figure, path: str | Path) -> Path:
-    """Save ``fig`` as PNG (dpi 130, tight bounding box) and return the path."""
+    """Save ``fig`` as PNG (dpi 130, tight bounding box) and return the path.
+
+    Atomic (:mod:`resilient_dsc._atomic`): never a half-written image under ``path``.
+    """
+    from ._atomic import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=DPI, bbox_inches="tight", format=path.suffix[1:] or "png")
     return path
 
 

@@ -163,12 +163,17 @@ class SimulationResult:
 
     # ------------------------------------------------------------------ output
     def to_csv(self, path: str | Path) -> Path:
-        """Write ``t`` then the signals in the order x, xhat, nubar, Pihat, u, y, phi."""
+        """Write ``t`` then the signals in the order x, xhat, nubar, Pihat, u, y, phi.
+
+        Atomic (:mod:`resilient_dsc._atomic`): a run killed while writing leaves the previous
+        file or the complete new one.
+        """
+        from .._atomic import atomic_write
+
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         names = self.names
         data = np.column_stack([self.t] + [self.signals[n] for n in names]) if names else None
-        with path.open("w", newline="") as fh:
+        with atomic_write(path, newline="") as fh:
             writer = csv.writer(fh)
             writer.writerow(["t", *names])
             if data is not None:
@@ -200,9 +205,11 @@ class SimulationResult:
         }
 
     def write_summary(self, path: str | Path) -> Path:
+        """Write :meth:`summary_dict` as ``summary.json`` (atomic, like :meth:`to_csv`)."""
+        from .._atomic import write_text
+
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(_jsonable(self.summary_dict()), indent=2) + "\n")
+        write_text(path, json.dumps(_jsonable(self.summary_dict()), indent=2) + "\n")
         return path
 
 
