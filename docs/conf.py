@@ -30,6 +30,13 @@ extensions = [
     "sphinx.ext.viewcode",
 ]
 
+
+def _kpsewhich(name: str) -> bool:
+    """Whether LaTeX finds the file ``name``."""
+    found = subprocess.run(["kpsewhich", name], capture_output=True, text=True, check=False)
+    return bool(found.stdout.strip())
+
+
 # Equations render offline as PNG when LaTeX and dvipng are installed; otherwise MathJax
 # (which needs network access in the reader's browser). The TeX source is the same.
 if shutil.which("latex") and shutil.which("dvipng"):
@@ -37,14 +44,11 @@ if shutil.which("latex") and shutil.which("dvipng"):
     imgmath_image_format = "png"
     imgmath_font_size = 12
     imgmath_dvipng_args = ["-gamma", "1.5", "-D", "120", "-bg", "Transparent"]
+    # with preview.sty (Debian: preview-latex-style) inline math sits on the text baseline
+    imgmath_use_preview = _kpsewhich("preview.sty")
     # texlive-latex-base and -recommended suffice: _tex/ holds a stand-in for anyfontsize
     # (texlive-latex-extra), used only when the real package is not installed
-    if (
-        subprocess.run(
-            ["kpsewhich", "anyfontsize.sty"], capture_output=True, text=True, check=False
-        ).stdout.strip()
-        == ""
-    ):
+    if not _kpsewhich("anyfontsize.sty"):
         os.environ["TEXINPUTS"] = f"{Path(__file__).resolve().parent / '_tex'}:" + os.environ.get(
             "TEXINPUTS", ""
         )

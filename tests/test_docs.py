@@ -77,11 +77,11 @@ def _own_files() -> list[Path]:
 def test_nothing_points_outside_the_repository():
     if shutil.which("git") is None or not (ROOT / ".git").exists():
         pytest.skip("needs the git checkout")
+    needle = "/".join(("..", "shared"))  # spelled so that this file does not match itself
     bad = [
         str(p.relative_to(ROOT))
         for p in _own_files()
-        if "../shared" in p.read_text(encoding="utf-8", errors="replace")
-        and p.name != Path(__file__).name
+        if needle in p.read_text(encoding="utf-8", errors="replace")
     ]
     assert not bad, f"files referring outside the repository: {bad}"
 
