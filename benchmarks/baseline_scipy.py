@@ -138,13 +138,15 @@ def example2_x0():
 PROBLEMS = {"example1": (example1_rhs, example1_x0), "example2": (example2_rhs, example2_x0)}
 
 
-def run(name: str, T: float = 20.0, h: float = 0.01):
-    """One baseline run; returns (wall seconds, nfev, final state)."""
+def run(name: str, T: float = 20.0, h: float = 0.01, full: bool = False):
+    """One baseline run; returns (wall seconds, nfev, final state), or with ``full`` the
+    sampled closed-loop states (n_states, K) on ``0, h, ..., T`` instead of the final one
+    (state order: plant x, then per subsystem xhat, nubar, Pihat)."""
     rhs, x0 = PROBLEMS[name]
     t_eval = np.linspace(0.0, T, int(round(T / h)) + 1)
     start = time.perf_counter()
     sol = solve_ivp(rhs, (0.0, T), x0(), method="RK45", rtol=RTOL, atol=ATOL, t_eval=t_eval)
-    return time.perf_counter() - start, sol.nfev, sol.y[:, -1]
+    return time.perf_counter() - start, sol.nfev, (sol.y if full else sol.y[:, -1])
 
 
 if __name__ == "__main__":

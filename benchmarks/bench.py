@@ -1,18 +1,31 @@
-"""The issue-4 benchmark table: every figure measured in this process against its baseline.
+"""The performance table: what users call, timed as a whole, at equal or better accuracy.
 
 Run ``resilient-dsc bench [--quick] [--json]`` (which loads this file) or
-``python benchmarks/bench.py [--quick] [--json]``. Rows:
+``python benchmarks/bench.py [--quick] [--json]``. Every figure is measured in this one process
+against its baseline, interleaved, after a warm-up; min/median/max over the repeats.
 
-* Example 1 / Example 2, 20 s: the plain SciPy script of ``baseline_scipy.py`` (RK45,
-  rtol 1e-6, atol 1e-9, Python RHS written from SPEC) against ``simulate(...,
-  backend="compiled")`` at the *same* method and tolerances, after one warm-up run; the
-  ratio is median(baseline) / median(compiled); min/median/max of the repeats are printed.
-  The compiled run at the scenario's own (tight) tolerances is reported as well.
-* batch: ``simulate_batch`` of Example 2 ``x0_scale`` variations, runs per second.
-* ring: ``pendulum_ring(N)`` for 20 s, metrics only, N = 100, 1000, 10000, the fitted exponent
-  of wall time in N, and the peak RSS of a separate process running N = 10^4.
-* cold ``resilient-dsc run example1 --backend compiled --no-plots`` with a warm cache, and the
-  compile time of a new expression shape cold vs cached (separate processes).
+Rows:
+
+* **Example 2 / Example 1, 20 s**: the plain SciPy script of ``baseline_scipy.py`` (RK45,
+  rtol 1e-6, atol 1e-9, Python RHS written from the paper) against the *whole public call*
+  ``simulate(name, rtol=1e-6, atol=1e-9)`` with defaults otherwise (the row says which backend
+  and method that picked), and against the explicit ``simulate(name, backend="compiled",
+  method="RK45", rtol=1e-6, atol=1e-9)``. The kernel time (``result.stats["wall_s"]``) is
+  printed beside the whole call as a breakdown only. Both sides are compared with a tight
+  reference (the compiled DOP853 at rtol 1e-12, atol 1e-14, which agrees with the SciPy
+  reference path): the largest error over every closed-loop state on the output grid
+  (Example 1 from t = 5 s: its chaotic first seconds set the error, not the tolerance). A ratio
+  is marked "at equal or better accuracy" only when our error is not larger.
+* **batch**: ``simulate_batch`` of 1,000 Example 2 ``x0_scale`` variations, runs per second.
+* **sweep**: ``resilient_dsc.sweep.sweep`` of ``sweeps/example2_phi.toml`` on 2 workers, the
+  rate the sweep itself reports (``sweep.json``), and its share of the batch rate.
+* **processes**: ``resilient-dsc run ring:10000 --backend compiled --no-plots`` (wall, peak RSS
+  via ``/usr/bin/time -v`` when present), ``resilient-dsc run example1 --u-max 50 --no-plots``
+  (wall, exit code, outcome; with a time limit), a cold ``run example1 --backend compiled``,
+  and the compile time of a new expression shape (cold vs cached).
+
+A row whose feature is missing or that did not finish says so instead of a number.
+``--quick``: fewer repeats, a 200-run batch, ``ring:1000``, no sweep, no compile row.
 """
 
 from __future__ import annotations
@@ -21,18 +34,23 @@ import argparse
 import importlib.util
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-BASE_METHOD = {"method": "RK45", "rtol": 1e-6, "atol": 1e-9}
-LOOSE = {"method": "RK45", "rtol": 1e-3, "atol": 1e-6}  # solve_ivp's defaults
+ROOT = HERE.parent
+USER = {"rtol": 1e-6, "atol": 1e-9}  #: what the user asks for (defaults otherwise)
+EXPLICIT = {"backend": "compiled", "method": "RK45", **USER}
+TIGHT = {"backend": "compiled", "method": "DOP853", "rtol": 1e-12, "atol": 1e-14}
+ERROR_FROM = {"example1": 5.0, "example2": 0.0}  #: error measured on t >= this
 
 
 def _baseline():
@@ -51,45 +69,107 @@ def _spread(values: list[float]) -> dict:
     }
 
 
-def example_row(name: str, repeats: int) -> dict:
-    """Baseline script vs compiled path on one paper example (same method, tolerances)."""
+@lru_cache(maxsize=4)
+def state_names(name: str) -> tuple[str, ...]:
+    """Closed-loop state names in the layout of ClosedLoop (= the baseline script's)."""
+    from resilient_dsc.control import make_controller
+    from resilient_dsc.scenarios import load_scenario
+    from resilient_dsc.sim.closed_loop import ClosedLoop
+    from resilient_dsc.sim.simulate import resolve_gains
+
+    sc = load_scenario(name)
+    loop = ClosedLoop(sc.plant, [make_controller(g) for g in resolve_gains(sc, None)])
+    return tuple(loop.state_names())
+
+
+@lru_cache(maxsize=4)
+def tight_reference(name: str):
+    """``(t, X (K, n_states))`` of the tight run."""
     from resilient_dsc import simulate
 
+    r = simulate(name, **TIGHT).raise_for_status()
+    return r.t, np.column_stack([r[n] for n in state_names(name)])
+
+
+def error_of(name: str, t: np.ndarray, X: np.ndarray) -> float:
+    """Largest |state - tight reference| on the output grid (from ERROR_FROM[name])."""
+    t_ref, X_ref = tight_reference(name)
+    if t.shape != t_ref.shape or not np.allclose(t, t_ref, rtol=0, atol=1e-9):
+        return float("nan")
+    late = t_ref >= ERROR_FROM[name]
+    return float(np.max(np.abs(X[late] - X_ref[late])))
+
+
+def result_error(name: str, result) -> float:
+    return error_of(name, result.t, np.column_stack([result[n] for n in state_names(name)]))
+
+
+def _whole_call(name: str, kw: dict):
+    from resilient_dsc import simulate
+
+    start = time.perf_counter()
+    r = simulate(name, **kw)
+    return time.perf_counter() - start, r
+
+
+def example_row(name: str, repeats: int) -> dict:
+    """Baseline script vs the whole ``simulate`` call (defaults, and explicit compiled RK45)."""
     base = _baseline()
-    base.RTOL, base.ATOL = BASE_METHOD["rtol"], BASE_METHOD["atol"]
-    simulate(name, backend="compiled", **BASE_METHOD)  # warm-up (compile or load the cache)
-    b_times, b_nfev = [], 0
-    c_times, c_nfev = [], 0
+    base.RTOL, base.ATOL = USER["rtol"], USER["atol"]
+    variants = {"defaults": dict(USER), "compiled RK45": dict(EXPLICIT)}
+    for kw in variants.values():  # warm-up: compile or load the cache, fill the caches
+        _whole_call(name, kw)
+    _, b_nfev, Yb = base.run(name, full=True)
+    b_err = error_of(name, tight_reference(name)[0], Yb.T)
+    b_times: list[float] = []
+    sides: dict[str, dict] = {k: {"whole": [], "kernel": [], "result": None} for k in variants}
+    slow = set()
     for _ in range(repeats):
-        wall, b_nfev, _ = base.run(name)
-        b_times.append(wall)
-        res = simulate(name, backend="compiled", **BASE_METHOD)
-        c_times.append(res.stats["wall_s"])
-        c_nfev = res.stats["nfev"]
-    tight = [simulate(name, backend="compiled").stats for _ in range(max(1, repeats // 2))]
-    b, c = _spread(b_times), _spread(c_times)
-    return {
-        "what": f"{name}, 20 s, compiled vs SciPy RK45 script (rtol 1e-6, atol 1e-9)",
+        b_times.append(base.run(name)[0])
+        for key, kw in variants.items():
+            if key in slow:
+                continue
+            wall, r = _whole_call(name, kw)
+            side = sides[key]
+            side["whole"].append(wall)
+            side["kernel"].append(r.stats["wall_s"])
+            side["result"] = r
+            if wall > 5.0:  # e.g. defaults still on the reference path: one repeat is enough
+                slow.add(key)
+    b = _spread(b_times)
+    out = {
+        "what": f"{name}, 20 s, simulate(..., rtol=1e-6, atol=1e-9)",
+        "kind": "example",
         "baseline_s": b,
         "baseline_nfev": b_nfev,
-        "compiled_s": c,
-        "compiled_nfev": c_nfev,
-        "ratio": b["median"] / c["median"],
-        "ratio_range": [b["min"] / c["max"], b["max"] / c["min"]],
-        "default_tolerances": {
-            "method": tight[0]["method"],
-            "rtol": tight[0]["rtol"],
-            "atol": tight[0]["atol"],
-            "nfev": tight[0]["nfev"],
-            "wall_s": _spread([s["wall_s"] for s in tight]),
-        },
+        "baseline_error": b_err,
+        "sides": {},
     }
+    for key, side in sides.items():
+        r = side["result"]
+        w, k = _spread(side["whole"]), _spread(side["kernel"])
+        err = result_error(name, r)
+        args = ", ".join(f"{a}={v!r}" for a, v in variants[key].items())
+        out["sides"][key] = {
+            "call": f"simulate({name!r}, {args})",
+            "backend": r.stats.get("backend"),
+            "method": r.stats.get("method"),
+            "nfev": r.stats.get("nfev"),
+            "whole_s": w,
+            "kernel_s": k,
+            "overhead_ratio": w["median"] / k["median"] if k["median"] > 0 else None,
+            "error": err,
+            "equal_or_better_accuracy": bool(err <= b_err),
+            "ratio": b["median"] / w["median"],
+            "ratio_range": [b["min"] / w["max"], b["max"] / w["min"]],
+        }
+    return out
 
 
-def batch_row(runs: int, repeats: int, settings: dict | None = None) -> dict:
+def batch_row(runs: int, repeats: int) -> dict:
     from resilient_dsc.sim.batch import simulate_batch
 
-    settings = settings or BASE_METHOD
+    settings = {"method": "RK45", **USER}
     variations = [{"x0_scale": float(s)} for s in np.linspace(0.5, 1.5, runs)]
     simulate_batch("example2", variations[:4], **settings)  # warm-up
     rates = []
@@ -97,71 +177,85 @@ def batch_row(runs: int, repeats: int, settings: dict | None = None) -> dict:
         start = time.perf_counter()
         out = simulate_batch("example2", variations, **settings)
         rates.append(runs / (time.perf_counter() - start))
-    ok = sum(r["status"] == "ok" for r in out)
     import numba
 
-    tol = f"{settings['method']} rtol {settings['rtol']:g}, atol {settings['atol']:g}"
     return {
-        "what": f"batch of {runs} Example 2 variations (x0_scale), {tol}",
+        "what": f"batch of {runs} Example 2 variations (x0_scale), RK45 rtol 1e-6, atol 1e-9",
+        "kind": "batch",
         "runs_per_s": _spread(rates),
-        "ok_runs": ok,
+        "ok_runs": sum(r["status"] == "ok" for r in out),
         "threads": numba.get_num_threads(),
     }
 
 
-def ring_row(sizes: list[int]) -> dict:
-    from resilient_dsc.scenarios.ring import pendulum_ring
-    from resilient_dsc.sim.batch import simulate_batch
-
-    simulate_batch(pendulum_ring(4), [{}], horizon=0.1, **BASE_METHOD)  # warm-up
-    rows = []
-    for N in sizes:
-        t0 = time.perf_counter()
-        sc = pendulum_ring(N)
-        build = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        out = simulate_batch(sc, [{}], **BASE_METHOD)[0]
-        wall = time.perf_counter() - t0
-        worst = max(s["ultimate_bound"] for s in out["subsystems"])
-        rows.append(
-            {
-                "N": N,
-                "build_s": build,
-                "simulate_s": wall,
-                "status": out["status"],
-                "nfev": out["stats"]["nfev"],
-                "max_ultimate_bound": worst,
-            }
+def sweep_row(batch_rate: float | None) -> dict:
+    """``sweep(sweeps/example2_phi.toml)`` on 2 workers; the rate it writes to sweep.json."""
+    what = "sweep sweeps/example2_phi.toml, 2 workers (rate as the sweep reports it)"
+    try:
+        from resilient_dsc.sweep import sweep
+    except ImportError as exc:  # pragma: no cover - the sweep extra
+        return {"what": what, "kind": "note", "note": f"not available: {exc}"}
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        table = sweep(
+            ROOT / "sweeps" / "example2_phi.toml", out=tmp, workers=2, progress=False, plots=False
         )
-    exponent = None
-    if len(rows) >= 2:
-        x = np.log([r["N"] for r in rows])
-        y = np.log([r["simulate_s"] for r in rows])
-        exponent = float(np.polyfit(x, y, 1)[0])
+        wall = time.perf_counter() - start
+        meta = json.loads((Path(tmp) / "sweep.json").read_text())
+    session = meta["sessions"][-1]
+    rate = session.get("rows_per_s")
     return {
-        "what": "pendulum_ring(N), 20 s, metrics only, RK45 rtol 1e-6",
-        "sizes": rows,
-        "fitted_exponent": exponent,
+        "what": what,
+        "kind": "sweep",
+        "simulations": table.num_rows,
+        "sims_per_s": rate,
+        "wall_s": wall,
+        "backend": meta.get("backend"),
+        "share_of_batch": rate / batch_rate if rate and batch_rate else None,
     }
 
 
-_RING_MEMORY = """
-import resource, time, json
-from resilient_dsc.scenarios.ring import pendulum_ring
-from resilient_dsc.sim.batch import simulate_batch
-t0 = time.perf_counter()
-out = simulate_batch(pendulum_ring({N}), [{{}}], method="RK45", rtol=1e-6, atol=1e-9)[0]
-print(json.dumps({{"status": out["status"], "wall_s": time.perf_counter() - t0,
-                  "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}))
-"""
+def _time_v() -> str | None:
+    return "/usr/bin/time" if Path("/usr/bin/time").exists() else None
 
 
-def ring_memory_row(N: int) -> dict:
-    out = subprocess.run(
-        [sys.executable, "-c", _RING_MEMORY.format(N=N)], capture_output=True, text=True, check=True
-    )
-    data = json.loads(out.stdout.strip().splitlines()[-1])
-    return {"what": f"peak memory, ring N = {N}, metrics only (separate process)", **data}
+def process_row(args: list[str], what: str, limit: float) -> dict:
+    """``resilient-dsc ARGS`` as a separate process: wall, exit code, peak RSS, last line."""
+    exe = Path(sys.executable).with_name("resilient-dsc")
+    tv = _time_v()
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [str(exe), *args, "--out", tmp]
+        if tv:
+            cmd = [tv, "-v", *cmd]
+        start = time.perf_counter()
+        try:
+            p = subprocess.run(cmd, capture_output=True, text=True, timeout=limit)
+        except subprocess.TimeoutExpired:
+            return {
+                "what": what,
+                "kind": "process",
+                "note": f"did not finish within {limit:.0f} s (stopped)",
+            }
+        wall = time.perf_counter() - start
+    rss = None
+    m = re.search(r"Maximum resident set size \(kbytes\): (\d+)", p.stderr)
+    if m:
+        rss = int(m.group(1)) / 1024
+    lines = [
+        line
+        for line in (p.stdout + "\n" + p.stderr).splitlines()
+        if line.strip() and not line.startswith("\t") and "Command being timed" not in line
+    ]
+    return {
+        "what": what,
+        "kind": "process",
+        "wall_s": wall,
+        "exit_code": p.returncode,
+        "peak_rss_mib": rss,
+        "outcome": next(
+            (x for x in reversed(lines) if "wrote" in x or "error" in x), lines[-1] if lines else ""
+        ),
+    }
 
 
 def cli_row(repeats: int) -> dict:
@@ -170,14 +264,16 @@ def cli_row(repeats: int) -> dict:
     cmd = [str(exe), "run", "example1", "--backend", "compiled", "--no-plots"]
     times = []
     with tempfile.TemporaryDirectory() as tmp:
-        cmd += ["--out", tmp]
+        cmd += ["--out", tmp, "--method", "RK45", "--rtol", "1e-6", "--atol", "1e-9"]
         subprocess.run(cmd, capture_output=True, check=True)  # make sure the cache is warm
         for _ in range(repeats):
             t0 = time.perf_counter()
             subprocess.run(cmd, capture_output=True, check=True)
             times.append(time.perf_counter() - t0)
     return {
-        "what": "cold `resilient-dsc run example1 --backend compiled --no-plots`, cache warm",
+        "what": "cold process `resilient-dsc run example1 --backend compiled --no-plots` "
+        "(RK45 rtol 1e-6), cache warm",
+        "kind": "cold",
         "wall_s": _spread(times),
     }
 
@@ -207,6 +303,7 @@ def compile_row() -> dict:
             walls.append(float(out.stdout.strip().splitlines()[-1]))
     return {
         "what": "import + first simulate of Example 2 in a new process",
+        "kind": "compile",
         "cold_cache_s": walls[0],
         "warm_cache_s": walls[1],
     }
@@ -215,79 +312,117 @@ def compile_row() -> dict:
 def measure(quick: bool = False, progress=print) -> list[dict]:
     repeats = 3 if quick else 7
     rows = []
-    for name in ("example1", "example2"):
-        progress(f"bench: {name} ...")
+    for name in ("example2", "example1"):
+        progress(f"bench: {name} (baseline script, whole simulate calls, tight reference) ...")
         rows.append(example_row(name, repeats))
     progress("bench: batch ...")
-    rows.append(batch_row(200 if quick else 1000, 2 if quick else 3))
-    # Monte Carlo metrics at solve_ivp's default tolerances
-    rows.append(batch_row(200 if quick else 1000, 2 if quick else 3, LOOSE))
-    progress("bench: ring ...")
-    rows.append(ring_row([100, 1000] if quick else [100, 1000, 10000]))
-    if not quick:
-        progress("bench: ring memory (N = 10^4, separate process) ...")
-        rows.append(ring_memory_row(10000))
-        progress("bench: compile cold vs cached (separate processes) ...")
-        rows.append(compile_row())
+    batch = batch_row(200 if quick else 1000, 2 if quick else 3)
+    rows.append(batch)
+    if quick:
+        rows.append({"what": "sweep Example 2", "kind": "note", "note": "skipped in --quick"})
+    else:
+        progress("bench: sweep (2 workers) ...")
+        rows.append(sweep_row(batch["runs_per_s"]["median"]))
+    N = 1000 if quick else 10000
+    progress(f"bench: run ring:{N} as a process ...")
+    rows.append(
+        process_row(
+            ["run", f"ring:{N}", "--backend", "compiled", "--no-plots"],
+            f"`resilient-dsc run ring:{N} --backend compiled --no-plots` as a process",
+            300.0,
+        )
+    )
+    progress("bench: run example1 --u-max 50 as a process ...")
+    rows.append(
+        process_row(
+            ["run", "example1", "--u-max", "50", "--no-plots"],
+            "`resilient-dsc run example1 --u-max 50 --no-plots` as a process",
+            60.0 if quick else 120.0,
+        )
+    )
     progress("bench: cold CLI run ...")
     rows.append(cli_row(2 if quick else 3))
+    if not quick:
+        progress("bench: compile cold vs cached (separate processes) ...")
+        rows.append(compile_row())
     return rows
 
 
-def _fmt(s: dict, unit: float = 1e3, suffix: str = "ms") -> str:
-    return (
-        f"{s['median'] * unit:.4g} {suffix} (min {s['min'] * unit:.4g}, max {s['max'] * unit:.4g})"
-    )
+def _ms(s: dict) -> str:
+    return f"{s['median'] * 1e3:.4g} ms (min {s['min'] * 1e3:.4g})"
 
 
 def table(rows: list[dict]) -> str:
     """Markdown table of the measured rows (target column from the issue)."""
-    lines = ["| what | baseline | measured | target |", "|---|---|---|---|"]
+    lines = [
+        "| what | baseline | measured (whole call) | kernel (breakdown) | error vs tight "
+        "reference | ratio | target |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        w = r["what"]
-        if "ratio" in r:
-            lo, hi = r["ratio_range"]
-            d = r["default_tolerances"]
-            lines.append(
-                f"| {w} | SciPy script {_fmt(r['baseline_s'])}, {r['baseline_nfev']} "
-                f"RHS calls | compiled {_fmt(r['compiled_s'])}: **{r['ratio']:.0f}x** "
-                f"({lo:.0f}x..{hi:.0f}x) | >= 200x |"
+        w, kind = r["what"], r["kind"]
+        if kind == "example":
+            b = r["baseline_s"]
+            base = (
+                f"SciPy RK45 script {_ms(b)}, {r['baseline_nfev']:,} RHS calls, "
+                f"error {r['baseline_error']:.2g}"
             )
-            lines.append(
-                f"| {w.split(',')[0]} at default tolerances ({d['method']} rtol "
-                f"{d['rtol']:g}) | - | {_fmt(d['wall_s'])}, {d['nfev']} RHS calls | - |"
-            )
-        elif "runs_per_s" in r:
+            for key, s in r["sides"].items():
+                lo, hi = s["ratio_range"]
+                acc = (
+                    "equal or better accuracy"
+                    if s["equal_or_better_accuracy"]
+                    else "**less accurate**"
+                )
+                lines.append(
+                    f"| {w} [{key}: {s['backend']} {s['method']}] | {base} | {_ms(s['whole_s'])}"
+                    f", {s['nfev']:,} RHS calls | {_ms(s['kernel_s'])} (whole/kernel "
+                    f"{s['overhead_ratio']:.2f}) | {s['error']:.2g} ({acc}) | **{s['ratio']:.0f}x**"
+                    f" ({lo:.0f}x..{hi:.0f}x) | >= 100x at equal accuracy |"
+                )
+        elif kind == "batch":
             s = r["runs_per_s"]
             lines.append(
                 f"| {w} | - | **{s['median']:.0f} runs/s** (min {s['min']:.0f}, max "
-                f"{s['max']:.0f}), {r['threads']} threads | >= 1000 runs/s |"
+                f"{s['max']:.0f}), {r['threads']} threads | - | same settings as the Example 2 row "
+                f"| - | >= 1000 runs/s |"
             )
-        elif "sizes" in r:
-            parts = ", ".join(
-                f"N = {x['N']}: {x['simulate_s']:.3g} s ({x['status']})" for x in r["sizes"]
-            )
-            e = r["fitted_exponent"]
+        elif kind == "sweep":
+            share = r["share_of_batch"]
             lines.append(
-                f"| {w} | - | {parts}; exponent **{e:.2f}** | N = 10^4 < 60 s, exponent <= 1.1 |"
+                f"| {w} | 29 sims/s (before) | **{r['sims_per_s']:.0f} sims/s**, "
+                f"{r['simulations']} simulations, {r['wall_s']:.1f} s whole call | - | - | "
+                f"{'' if share is None else f'{share:.0%} of the batch rate'} | >= 500 sims/s, "
+                ">= 80% of the batch rate |"
             )
-        elif "peak_rss_mib" in r:
+        elif kind == "process":
+            target = "< 60 s, peak RSS < 2 GiB" if "ring" in w else "< 60 s, true outcome"
+            if "note" in r:
+                lines.append(f"| {w} | - | **{r['note']}** | - | - | - | {target} |")
+                continue
+            rss = "" if r["peak_rss_mib"] is None else f", peak RSS {r['peak_rss_mib']:.0f} MiB"
             lines.append(
-                f"| {w} | - | **{r['peak_rss_mib']:.0f} MiB** ({r['wall_s']:.3g} s) | < 2 GiB |"
+                f"| {w} | - | **{r['wall_s']:.1f} s**{rss}, exit {r['exit_code']}: "
+                f"{r['outcome'][:120]} | - | - | - | {target} |"
             )
-        elif "cold_cache_s" in r:
+        elif kind == "cold":
+            s = r["wall_s"]
+            lines.append(
+                f"| {w} | - | **{s['median']:.2f} s** (min {s['min']:.2f}) | - | - | - | < 5 s |"
+            )
+        elif kind == "compile":
             lines.append(
                 f"| {w} | - | cold cache {r['cold_cache_s']:.3g} s, cached "
-                f"{r['warm_cache_s']:.3g} s | - |"
+                f"{r['warm_cache_s']:.3g} s | - | - | - | - |"
             )
-        elif "wall_s" in r:
-            lines.append(f"| {w} | - | **{_fmt(r['wall_s'], 1, 's')}** | < 5 s |")
+        elif kind == "note":
+            lines.append(f"| {w} | - | {r['note']} | - | - | - | - |")
     return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true", help="fewer repeats, no N = 10^4")
+    p.add_argument("--quick", action="store_true", help="fewer repeats, ring:1000, no sweep")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     a = p.parse_args(argv)
     rows = measure(a.quick, progress=lambda m: print(m, file=sys.stderr))

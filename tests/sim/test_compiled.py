@@ -19,6 +19,7 @@ from resilient_dsc import simulate
 from resilient_dsc.control import DominationGains
 from resilient_dsc.errors import InputError
 from resilient_dsc.scenarios import load_scenario, scenario_from_dict
+from resilient_dsc.scenarios.registry import SHIPPED
 from resilient_dsc.sim._fast import codegen
 from resilient_dsc.sim._fast.modules import cache_dir, module_source
 from resilient_dsc.sim.simulate import resolve_gains
@@ -248,3 +249,155 @@ def test_resolve_then_compile_uses_the_law_functions():
     assert jitlaws.domination_rhs.py_func.__code__ is laws.domination_rhs.__code__
     sc = load_scenario("example2")
     assert len(resolve_gains(sc, None)) == 3
+
+
+# ----------------------------------------------------------------------------- outputs, signals
+BASE = {"method": "RK45", "rtol": 1e-6, "atol": 1e-9}
+
+
+def _summary_close(a: list[dict], b: list[dict], rel=1e-9, abs_=1e-12) -> None:
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b, strict=True):
+        assert ra.keys() == rb.keys()
+        for k, va in ra.items():
+            vb = rb[k]
+            if isinstance(va, float) and isinstance(vb, float):
+                assert va == pytest.approx(vb, rel=rel, abs=abs_, nan_ok=True), k
+            else:
+                assert va == vb, k
+
+
+def _python_outputs(scenario, result):
+    """u, y, phi recomputed in Python (ClosedLoop.outputs) from the result's states."""
+    from resilient_dsc.control import make_controller
+    from resilient_dsc.sim.closed_loop import ClosedLoop
+
+    loop = ClosedLoop(scenario.plant, [make_controller(g) for g in resolve_gains(scenario, None)])
+    X = np.column_stack([result[n] for n in loop.state_names()])
+    rows = [loop.outputs(float(t), x) for t, x in zip(result.t, X, strict=True)]
+    return {g: np.array([r[k] for r in rows]) for k, g in enumerate(("u", "y", "phi"))}
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED))
+def test_driver_outputs_equal_the_python_outputs(name):
+    """u_i, y_i, phi_i recorded by the driver == ClosedLoop.outputs of the same states."""
+    sc = load_scenario(name)
+    fast = simulate(sc, horizon=2.0, backend="compiled", **BASE)
+    py = _python_outputs(sc, fast)
+    for g, values in py.items():
+        for i in range(sc.N):
+            col = fast[f"{g}{i + 1}"]
+            scale = max(1.0, float(np.max(np.abs(values[:, i]))))
+            assert np.max(np.abs(col - values[:, i])) < 1e-12 * scale, f"{g}{i + 1}"
+
+
+def test_every_column_of_example2_agrees(example2):
+    """Same steps as the reference path: every column (states, u, y, phi) and the summary."""
+    ref = simulate(example2, horizon=4.0, **BASE)
+    fast = simulate(example2, horizon=4.0, backend="compiled", **BASE)
+    assert fast.names == ref.names
+    assert {"u1", "y2", "phi3"} <= set(fast.names)
+    assert fast.stats["nfev"] == ref.stats["nfev"]
+    for n in ref.names:
+        scale = max(1.0, float(np.max(np.abs(ref[n]))))
+        assert np.max(np.abs(fast[n] - ref[n])) < 1e-9 * scale, n
+    _summary_close(fast.summary(), ref.summary(), rel=1e-8, abs_=1e-10)
+
+
+def test_every_column_of_a_user_scenario_agrees():
+    sc = random_scenario(3, [2, 3, 4], [(0.3, -0.2, 0.3, 2.0, 1.0, 2.0, 3.0, 20.0)] * 3, "proposed")
+    ref = simulate(sc)
+    fast = simulate(sc, backend="compiled")
+    assert fast.names == ref.names
+    assert max_diff(fast, ref) < SIGNAL_TOL
+    _summary_close(fast.summary(), ref.summary(), rel=1e-6, abs_=1e-8)
+
+
+def test_compiled_metrics_equal_the_formula_on_the_signals(example2):
+    """result.metrics (compiled, every subsystem) == summary() recomputed from the signals."""
+    from dataclasses import replace
+
+    for kw in ({}, {"divergence_bound": 5.0}):
+        fast = simulate(example2, horizon=8.0, backend="compiled", **BASE, **kw)
+        assert fast.metrics is not None
+        recomputed = replace(fast, metrics=None).summary()
+        _summary_close(fast.summary(), recomputed, rel=1e-12, abs_=1e-14)
+    assert fast.status == "diverged"
+    assert all(r["settling_time"] is None for r in fast.summary())
+
+
+def test_split_run_is_identical_to_one_call(example2):
+    """Progress splits the driver call into pieces; the carry makes it the same run."""
+    calls = []
+    whole = simulate(example2, horizon=6.0, backend="compiled", **BASE)
+    split = simulate(
+        example2,
+        horizon=6.0,
+        backend="compiled",
+        progress=lambda t, t_end, nfev: calls.append((t, t_end, nfev)),
+        **BASE,
+    )
+    assert len(calls) > 3
+    assert [c[0] for c in calls] == sorted(c[0] for c in calls)
+    assert calls[-1][0] == 6.0 and calls[-1][2] == split.stats["nfev"]
+    assert split.stats["nfev"] == whole.stats["nfev"]
+    assert split.stats["steps"] == whole.stats["steps"]
+    assert split.names == whole.names
+    for n in whole.names:
+        assert np.array_equal(split[n], whole[n]), n
+    assert split.summary() == whole.summary()
+    # a failure inside a piece ends the run there, with the same partial trajectory
+    kw = {"horizon": 6.0, "divergence_bound": 5.0, "backend": "compiled", **BASE}
+    a = simulate(example2, **kw)
+    b = simulate(example2, progress=lambda *_: None, **kw)
+    assert a.status == b.status == "diverged" and a.failure == b.failure
+    assert np.array_equal(a.t, b.t) and np.array_equal(a["x1_1"], b["x1_1"])
+
+
+def test_selected_signals_equal_the_full_run(example2):
+    full = simulate(example2, horizon=3.0, backend="compiled", **BASE)
+    some = simulate(
+        example2, horizon=3.0, backend="compiled", signals=["u2", "x3_1", "Pihat1", "y1"], **BASE
+    )
+    assert set(some.names) == {"u2", "x3_1", "Pihat1", "y1"}
+    for n in some.names:
+        assert np.array_equal(some[n], full[n]), n
+    assert some.summary() == full.summary()  # every subsystem, from compiled code
+    with pytest.raises(InputError, match="no signal 'x9_1'"):
+        simulate(example2, horizon=1.0, backend="compiled", signals=["x9_1"], **BASE)
+    with pytest.raises(InputError, match="signals: selecting signals needs backend='compiled'"):
+        simulate(example2, horizon=1.0, signals=["x1_1"], **BASE)
+
+
+def test_cli_large_ring_writes_metrics_and_a_selection(tmp_path, capsys, monkeypatch):
+    """Above the size limit `run` keeps a selection, all metrics, Parquet; says so."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    from resilient_dsc.cli import main
+    from resilient_dsc.commands import run as run_cmd
+
+    monkeypatch.setattr(run_cmd, "FULL_VALUES", 1000)
+    monkeypatch.setattr(run_cmd, "CSV_VALUES", 100)
+    out = tmp_path / "ring"
+    code = main(
+        ["run", "ring:12", "--backend", "compiled", "--horizon", "1", "--no-plots"]
+        + ["--out", str(out), "--method", "RK45", "--rtol", "1e-6", "--atol", "1e-9"]
+    )
+    assert code == 0
+    err = capsys.readouterr().err
+    assert "keeping x_i1 and u_i of subsystems 1..3" in err and "Parquet" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary["subsystems"]) == 12
+    table = pq.read_table(out / "trajectory.parquet")
+    assert table.column_names[:4] == ["t", "x1_1", "x2_1", "x3_1"]
+    assert not (out / "trajectory.csv").exists()
+    code = main(
+        ["run", "ring:12", "--backend", "compiled", "--horizon", "1", "--no-plots"]
+        + ["--out", str(out), "--signals", "x5_2,u7", "--format", "csv"]
+    )
+    assert code == 0
+    head = (out / "trajectory.csv").read_text().splitlines()[0]
+    assert head == "t,x5_2,u7"
+    assert not (out / "trajectory.parquet").exists()

@@ -1,8 +1,10 @@
-"""``resilient-dsc bench [--quick] [--json]``: the issue-4 performance table, as measured.
+"""``resilient-dsc bench [--quick] [--json]``: the performance table, as measured.
 
 Loads ``benchmarks/bench.py`` of the source checkout (the baselines there are plain SciPy
-scripts that do not use this package) and prints each figure as a ratio measured in this one
-process against its baseline, with min/median/max over repeats.
+scripts that do not use this package) and prints each figure measured in this one process:
+the whole public call (``simulate(...)`` returning its result; the CLI as a separate process)
+against its baseline, the kernel time beside it as a breakdown only, and the error of both
+sides against a tight reference, with min/median/max over repeats. See docs/performance.md.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from pathlib import Path
 from ..errors import InputError
 
 NAME = "bench"
-HELP = "measure the compiled path against plain SciPy scripts (issue-4 table)"
+HELP = "time the public calls against plain SciPy scripts, at equal accuracy"
 ORDER = 90
 
 
@@ -29,7 +31,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--quick",
         action="store_true",
-        help="a short run: fewer repeats, 200-run batch, rings up to N = 1000",
+        help="a short run: fewer repeats, 200-run batch, ring:1000, no sweep",
     )
     p.add_argument("--json", action="store_true", help="print the measured rows as JSON")
 

@@ -129,43 +129,165 @@ def driver_args(opts: ReferenceOptions) -> tuple:
     )
 
 
-def integrate_compiled(loop: ClosedLoop, t_grid: np.ndarray, opts: ReferenceOptions):
-    """Integrate ``loop`` on ``t_grid`` with the compiled driver; returns a RawTrajectory.
+@dataclass
+class CompiledTrajectory(RawTrajectory):
+    """A :class:`RawTrajectory` whose columns the compiled driver already named and filled.
 
-    Same contract as :func:`~resilient_dsc.sim.reference.integrate_reference`: the states on
-    the grid (the layout of ``ClosedLoop``), cut at a failure with the failure state appended,
-    ``status`` in ``ok / diverged / nonfinite / failed`` and ``failure`` naming the state index,
-    time, value and cause.
+    ``X`` holds only the stored states; ``signals`` maps every stored name (states and the
+    outputs ``u{i}``, ``y{i}``, ``phi{i}``) to its column on the grid, and ``metrics`` (N, 5)
+    carries the per-subsystem metrics of every subsystem, computed in compiled code while the
+    grid was sampled (``ultimate_bound, settling_time, iae_x1, max_abs_u, final_Pihat``, NaN
+    for "None"), so :meth:`SimulationResult.summary` works without the signals.
     """
+
+    signals: dict[str, np.ndarray] | None = None
+    metrics: np.ndarray | None = None
+
+
+_OUTPUT_GROUPS = ("u", "y", "phi")
+_NO_INDEX = np.empty(0, dtype=np.int64)
+
+
+def select_signals(loop: ClosedLoop, signals) -> tuple[list[str], np.ndarray, dict]:
+    """``(state names, state indices, {"u": idx, "y": idx, "phi": idx})`` to store.
+
+    ``signals=None``: everything; else the named signals of the result (``x1_1``, ``u2``,
+    ``Pihat3``, ...), in the order given; an unknown name is an :class:`InputError`.
+    """
+    names = loop.state_names()
+    N = loop.plant.N
+    if signals is None:
+        full = np.arange(len(names), dtype=np.int64)
+        out = {g: np.arange(N, dtype=np.int64) for g in _OUTPUT_GROUPS}
+        return names, full, out
+    if isinstance(signals, str):
+        signals = [s for s in signals.split(",") if s.strip()]
+    index = {name: k for k, name in enumerate(names)}
+    states: list[int] = []
+    out: dict[str, list[int]] = {g: [] for g in _OUTPUT_GROUPS}
+    seen = set()
+    for raw_name in signals:
+        name = str(raw_name).strip()
+        if name in seen:
+            continue
+        seen.add(name)
+        if name in index:
+            states.append(index[name])
+            continue
+        group = name.rstrip("0123456789")
+        digits = name[len(group) :]
+        if group in out and digits.isdigit() and 1 <= int(digits) <= N and digits[0] != "0":
+            out[group].append(int(digits) - 1)
+            continue
+        raise InputError(
+            f"signals: no signal {name!r} in this closed loop (N = {N}); names look like "
+            f"x1_1, xhat1_2, nubar1_2, Pihat1, u1, y1, phi1 (1-based, up to subsystem {N})"
+        )
+    return (
+        [names[k] for k in states],
+        np.asarray(states, dtype=np.int64),
+        {g: np.asarray(v, dtype=np.int64) for g, v in out.items()},
+    )
+
+
+def integrate_compiled(
+    loop: ClosedLoop,
+    t_grid: np.ndarray,
+    opts: ReferenceOptions,
+    *,
+    signals=None,
+    progress=None,
+) -> CompiledTrajectory:
+    """Integrate ``loop`` on ``t_grid`` with the compiled driver.
+
+    Same contract as :func:`~resilient_dsc.sim.reference.integrate_reference` (the states on
+    the grid, cut at a failure with the failure state appended, ``status`` in ``ok /
+    diverged / nonfinite / failed``, ``failure`` naming the state index, time, value and
+    cause), plus the outputs u_i, y_i, phi_i and the per-subsystem metrics recorded by the
+    driver (see :class:`CompiledTrajectory`).
+
+    ``signals``: names to store (None: all). ``progress(t, t_end, nfev)``: called between
+    calls of the driver on pieces of the horizon (the run is split only when it is given;
+    the steps are exactly those of one call).
+    """
+    from .result import SETTLING_THRESHOLD, ULTIMATE_WINDOW
+
     args = driver_args(opts)
     gains = [c.gains for c in loop.controllers]
     prep = prepare(loop.plant, gains)
     if prep.layout.n_states != loop.n_states:
         raise RuntimeError("compiled layout disagrees with ClosedLoop (report this bug)")
     t_grid = np.ascontiguousarray(t_grid, dtype=np.float64)
-    store = np.arange(loop.n_states, dtype=np.int64)
-    fresh = not prep.plant.module.run_one.signatures
+    names, store, out_idx = select_signals(loop, signals)
+    mod = prep.plant.module
+    fresh = not mod.run_one.signatures
+    G, N = t_grid.size, loop.plant.N
     start = time.perf_counter()
-    T, Xs, _U, rows, code, fidx, ftime, fval, nfev, steps, rej, _y = prep.plant.module.run_one(
-        prep.S, prep.x0, t_grid, store, *args, False
+    rec = mod.new_record(
+        G,
+        store.size,
+        store,
+        out_idx["u"],
+        out_idx["y"],
+        out_idx["phi"],
+        N,
+        mod._window_rows(t_grid, ULTIMATE_WINDOW),
     )
+    band = SETTLING_THRESHOLD
+    if progress is None:
+        C, Y = mod.run_one(prep.S, prep.x0, t_grid, rec, *args, band)
+    else:
+        C, Y = _run_in_pieces(mod, prep, t_grid, rec, args, band, progress)
     wall = time.perf_counter() - start
-    status = STATUS_CODES[int(code)][0]
+    code = int(C[6])
+    rows = int(C[11])
+    metrics = np.empty((N, 5))
+    mod.finish_metrics(rec, rows, code == 0, Y, prep.layout.sysint, ULTIMATE_WINDOW, metrics)
+    status = STATUS_CODES[code][0]
     stats = {
         "backend": "compiled",
         "method": opts.method,
         "rtol": opts.rtol,
         "atol": opts.atol,
         "max_step": opts.max_step,
-        "nfev": int(nfev),
-        "steps": int(steps),
-        "rejected": int(rej),
+        "nfev": int(C[2]),
+        "steps": int(C[3]),
+        "rejected": int(C[4]),
         "status": status,
         "wall_s": wall,
         "first_call_in_process": fresh,
     }
-    failure = failure_dict(int(code), fidx, ftime, fval, opts)
-    return RawTrajectory(T[:rows].copy(), Xs[:rows].copy(), status, failure, stats)
+    failure = failure_dict(code, C[7], C[8], C[9], opts)
+    T, Xs, U, Yo, PHo = rec[0], rec[1], rec[2], rec[3], rec[4]
+    cols: dict[str, np.ndarray] = {}
+    for k, name in enumerate(names):
+        cols[name] = Xs[:rows, k].copy()
+    for group, arr in zip(_OUTPUT_GROUPS, (U, Yo, PHo), strict=True):
+        for m, i in enumerate(out_idx[group].tolist()):
+            cols[f"{group}{i + 1}"] = arr[:rows, m].copy()
+    return CompiledTrajectory(
+        T[:rows].copy(), Xs[:rows], status, failure, stats, signals=cols, metrics=metrics
+    )
 
 
-__all__ = ["COMPILED_METHODS", "compile_plant", "integrate_compiled"]
+def _run_in_pieces(mod, prep: Prepared, t_grid, rec, args, band, progress):
+    """The driver called on pieces of the horizon, ~0.1 s of work each, with ``progress``
+    after every piece; the carry (state, step size, FSAL derivative) makes it one run."""
+    C, Y, F = mod.new_carry(mod.initial_state(prep.S, prep.x0, t_grid[0]))
+    t0, t_end = float(t_grid[0]), float(t_grid[-1])
+    piece = (t_end - t0) / 1000.0
+    t_stop = t0
+    while True:
+        t_stop = min(t_end, t_stop + piece)
+        began = time.perf_counter()
+        mod._integrate(prep.S, t_grid, rec, C, Y, F, t_stop, *args, band)
+        spent = time.perf_counter() - began
+        progress(float(C[0]), t_end, int(C[2]))
+        if C[6] != 0 or C[0] >= t_end:
+            return C, Y
+        # aim at ~0.1 s per piece; grow at most 4x at a time
+        piece *= min(4.0, 0.1 / spent) if spent > 0 else 4.0
+        piece = max(piece, (t_end - t0) * 1e-6)
+
+
+__all__ = ["COMPILED_METHODS", "CompiledTrajectory", "compile_plant", "integrate_compiled"]

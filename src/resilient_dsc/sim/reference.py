@@ -79,7 +79,7 @@ class RawTrajectory:
 
 
 def integrate_reference(
-    rhs, X0: np.ndarray, t_grid: np.ndarray, opts: ReferenceOptions, locate=None
+    rhs, X0: np.ndarray, t_grid: np.ndarray, opts: ReferenceOptions, locate=None, progress=None
 ):
     """Integrate ``dX/dt = rhs(t, X)`` from ``t_grid[0]`` and sample on ``t_grid``.
 
@@ -87,7 +87,8 @@ def integrate_reference(
     good time (the failure state appended as the last row), ``failure`` holds
     ``{"index", "time", "value", "cause"}``. A math error raised while evaluating ``rhs``
     (``log(0)``, ``sqrt(-1)``, division by zero, overflow) ends the run as ``"nonfinite"``;
-    ``locate(t, X)``, if given, names the state entry whose derivative failed.
+    ``locate(t, X)``, if given, names the state entry whose derivative failed;
+    ``progress(t, t_end, nfev)``, if given, is called after every accepted step.
     """
     nfev = 0
 
@@ -162,6 +163,8 @@ def integrate_reference(
                     f"|value| exceeded the divergence bound {opts.divergence_bound:g}",
                 )
                 break
+            if progress is not None:
+                progress(float(t_new), t1, nfev)
             if solver.status == "finished":
                 break
     wall = time.perf_counter() - start

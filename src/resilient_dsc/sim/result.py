@@ -77,6 +77,12 @@ class SimulationResult:
         Solver statistics: ``method``, ``rtol``, ``atol``, ``nfev``, ``steps``, ``wall_s``...
     info : dict
         Extra facts about the run (e.g. ``domination_L`` chosen by the gain rule).
+    metrics : tuple of dict, optional
+        Per-subsystem metrics of *every* subsystem computed while the run sampled its grid
+        (the compiled backend; same keys and definitions as :meth:`summary`, equal to the
+        recomputed ones up to rounding); :meth:`summary` returns them, so a result that
+        stores only some signals (``simulate(..., signals=[...])``) still summarises all
+        subsystems. ``None``: :meth:`summary` computes them from the signals.
     """
 
     scenario: str
@@ -89,6 +95,7 @@ class SimulationResult:
     stats: dict[str, Any] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
     failure: dict[str, Any] | None = None  #: subsystem, signal, time, value, cause
+    metrics: tuple[dict[str, Any], ...] | None = None  #: precomputed summary() rows
 
     # ------------------------------------------------------------------ access
     @property
@@ -134,6 +141,8 @@ class SimulationResult:
         ``max_abs_u``: max |u_i|; ``final_Pihat``: last \\hat Pi_i (``None`` if the controller
         has no adaptation).
         """
+        if self.metrics is not None:
+            return [dict(m) for m in self.metrics]
         return [self._subsystem_summary(i) for i in range(1, self.N + 1)]
 
     def _subsystem_summary(self, i: int) -> dict[str, Any]:
@@ -211,6 +220,26 @@ class SimulationResult:
         path = Path(path)
         write_text(path, json.dumps(_jsonable(self.summary_dict()), indent=2) + "\n")
         return path
+
+
+def metrics_rows(values: np.ndarray, controllers, adaptive) -> tuple[dict[str, Any], ...]:
+    """:meth:`SimulationResult.summary` rows from an (N, 5) array ``(ultimate_bound,
+    settling_time, iae_x1, max_abs_u, final_Pihat)`` with NaN for "None" (compiled metrics);
+    ``adaptive[i]``: subsystem i has a ``Pihat`` state."""
+    rows = []
+    for i, (ub, st, iae, mu, pihat) in enumerate(values.tolist()):
+        rows.append(
+            {
+                "subsystem": i + 1,
+                "controller": controllers[i],
+                "ultimate_bound": ub,
+                "settling_time": None if math.isnan(st) else st,
+                "iae_x1": iae,
+                "max_abs_u": mu,
+                "final_Pihat": pihat if adaptive[i] else None,
+            }
+        )
+    return tuple(rows)
 
 
 def _ordered_names(names, orders: tuple[int, ...]) -> list[str]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +71,8 @@ def simulate(
     u_max: float | None = None,
     quantum: float | None = None,
     noise: dict | None = None,
+    signals: list[str] | None = None,
+    progress=None,
 ) -> SimulationResult:
     """Run the closed loop of ``scenario`` and return its result (never raises on divergence).
 
@@ -97,6 +100,14 @@ def simulate(
         saturation, quantisation and noise of y); with these or the scenario's
         ``sample_period``/``sensor``/``actuator``/``fault`` tables the run goes to
         :func:`resilient_dsc.realloop.simulate_realloop`.
+    signals : list of str, optional
+        Store only these signals (``["x1_1", "u1", ...]``; None: all). Compiled backend: the
+        per-subsystem metrics of every subsystem are still computed (``result.metrics``,
+        ``result.summary()``), so large closed loops need no full trajectory.
+    progress : bool or callable, optional
+        ``True``: a progress bar on stderr for runs longer than a couple of seconds
+        (:mod:`resilient_dsc.sim.progress`); a callable ``progress(t, t_end, nfev)`` is called
+        as the run advances.
 
     Returns
     -------
@@ -104,7 +115,7 @@ def simulate(
         Check ``result.status`` or call ``result.raise_for_status()``.
     """
     if not isinstance(scenario, Scenario):
-        scenario = load_scenario(scenario)
+        scenario = cached_scenario(scenario)
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     devices = dict(sample_period=sample_period, u_max=u_max, quantum=quantum, noise=noise)
@@ -141,16 +152,47 @@ def simulate(
     gains = resolve_gains(scenario, controller)
     loop = ClosedLoop(scenario.plant, [make_controller(g) for g in gains])
     if backend == "compiled":
-        raw = _compiled_backend()(loop, t_grid, opts)
+        from .progress import reporter
+
+        with reporter(progress) as report:
+            raw = _compiled_backend()(loop, t_grid, opts, signals=signals, progress=report)
     else:
-        raw = integrate_reference(
-            loop.rhs, loop.initial_state(), t_grid, opts, locate=loop.locate_error
-        )
+        if signals is not None:
+            raise InputError("signals: selecting signals needs backend='compiled'")
+        from .progress import reporter
+
+        with reporter(progress) as report:
+            raw = integrate_reference(
+                loop.rhs,
+                loop.initial_state(),
+                t_grid,
+                opts,
+                locate=loop.locate_error,
+                progress=report,
+            )
     info = {}
     Ls = [g.L for g in gains if isinstance(g, DominationGains)]
     if Ls:
         info["domination_L"] = [g.L if isinstance(g, DominationGains) else None for g in gains]
     return assemble_result(scenario, loop, raw, info)
+
+
+def cached_scenario(name_or_path: str | Path) -> Scenario:
+    """:func:`load_scenario`, memoised (Scenario objects are immutable): by name for shipped
+    scenarios, by (resolved path, mtime, size) for files; ``ring:N`` is built every time."""
+    key = str(name_or_path)
+    if key.startswith("ring:"):
+        return load_scenario(key)
+    path = Path(key)
+    if path.is_file():
+        st = path.stat()
+        return _cached_load(key, (str(path.resolve()), st.st_mtime_ns, st.st_size))
+    return _cached_load(key, None)
+
+
+@lru_cache(maxsize=16)
+def _cached_load(key: str, stamp) -> Scenario:
+    return load_scenario(key)
 
 
 def _compiled_backend():
@@ -208,8 +250,12 @@ def assemble_result(
     and phi are recomputed from the states with :meth:`ClosedLoop.outputs`.
     """
     names = loop.state_names()
-    signals = {name: raw.X[:, k].copy() for k, name in enumerate(names)}
     K, N = raw.t.size, loop.plant.N
+    signals = getattr(raw, "signals", None)  # compiled: columns named and filled by the driver
+    if signals is not None:
+        outputs = {}
+    else:
+        signals = {name: raw.X[:, k].copy() for k, name in enumerate(names)}
     if outputs is None:
         U, Y, PHI = np.empty((K, N)), np.empty((K, N)), np.empty((K, N))
         for r in range(K):
@@ -240,4 +286,17 @@ def assemble_result(
         stats=raw.stats,
         info=info,
         failure=failure,
+        metrics=_metrics_rows(raw, loop),
     )
+
+
+def _metrics_rows(raw: RawTrajectory, loop: ClosedLoop):
+    """The compiled driver's per-subsystem metrics as summary() rows (None elsewhere)."""
+    values = getattr(raw, "metrics", None)
+    if values is None:
+        return None
+    from .result import metrics_rows
+
+    kinds = [c.kind for c in loop.controllers]
+    adaptive = [isinstance(c.gains, ProposedGains) for c in loop.controllers]
+    return metrics_rows(values, kinds, adaptive)

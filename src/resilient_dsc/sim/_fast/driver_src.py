@@ -157,32 +157,142 @@ def _first_bad(v):
     return -1
 
 
+# Output record ``rec`` of one run (all arrays; see sim/compiled.py ``record``)::
+#
+#     rec = (T, Xs, U, Yo, PHo, store_idx, u_idx, y_idx, phi_idx, M, RB)
+#
+# T (G + 1,) times; Xs (G + 1, store_idx.size) the stored states; U / Yo / PHo
+# (G + 1, *_idx.size): u_i as applied to the plant, y_i = phi_i x_{i,1}, phi_i of the selected
+# subsystems; M (4, N) running metrics ``[last row outside the band, iae, max |u_i|, previous
+# |x_{i,1}|]`` and RB (R, N) a ring buffer of |x_{i,1}| over the last R rows (enough rows for
+# the ultimate-bound window); ``RB.shape[0] == 0`` switches the metrics off. Every integrator
+# of this module (the explicit pairs here, the stiff one of rosenbrock_src) records its rows
+# through ``_sample`` so all of them return the same signals.
+
+
 @_jit
-def _sample(t, y, S, row, T, Xs, U, store_idx, u, phi, scratch, want_u):
-    """Record one output row: time, the stored states and u_i (as ClosedLoop.outputs).
+def _sample(t, y, S, row, rec, u, phi, scratch, band):
+    """Record output row ``row``: time, the stored states, u_i, y_i, phi_i (as
+    ClosedLoop.outputs) and the running per-subsystem metrics of SimulationResult.summary().
 
     Goes through :func:`_rhs_call` (u_i is a by-product) rather than another inlined copy of
     the controllers: one copy less to compile, a negligible psi evaluation per grid point.
     """
+    T, Xs, U, Yo, PHo, store_idx, u_idx, y_idx, phi_idx, M, RB = rec
     T[row] = t
     for m in range(store_idx.size):
         Xs[row, m] = y[store_idx[m]]
-    if want_u:  # only the batch metrics need u_i; simulate() recomputes it in Python
-        _rhs_call(t, y, scratch, S, u, phi)
-        for i in range(u.size):
-            U[row, i] = u[i]
+    metrics = RB.shape[0] > 0
+    if not (metrics or u_idx.size > 0 or y_idx.size > 0 or phi_idx.size > 0):
+        return
+    _rhs_call(t, y, scratch, S, u, phi)
+    si = S[6]
+    for m in range(u_idx.size):
+        U[row, m] = u[u_idx[m]]
+    for m in range(y_idx.size):
+        i = y_idx[m]
+        Yo[row, m] = phi[i] * y[si[i, 1]]
+    for m in range(phi_idx.size):
+        PHo[row, m] = phi[phi_idx[m]]
+    if metrics:
+        R = RB.shape[0]
+        dt = T[row] - T[row - 1] if row > 0 else 0.0
+        slot = row % R
+        for i in range(si.shape[0]):
+            v = abs(y[si[i, 1]])
+            RB[slot, i] = v
+            if v > band:
+                M[0, i] = row
+            if row > 0:
+                M[1, i] += 0.5 * dt * (v + M[3, i])
+            M[3, i] = v
+            w = abs(u[i])
+            if w > M[2, i] or math.isnan(w):
+                M[2, i] = w
 
 
 @_jit
-def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, want_u):
-    """Integrate the closed loop from ``X0`` over ``t_grid``; see the module docstring.
+def new_record(G, n_store, store_idx, u_idx, y_idx, phi_idx, N, ring_rows):
+    """Allocate the output record of a run on a grid of ``G`` points (one spare row for the
+    failure state); ``ring_rows = 0``: no metrics."""
+    T = np.empty(G + 1)
+    Xs = np.empty((G + 1, n_store))
+    U = np.empty((G + 1, u_idx.size))
+    Yo = np.empty((G + 1, y_idx.size))
+    PHo = np.empty((G + 1, phi_idx.size))
+    M = np.zeros((4, N))
+    M[0, :] = -1.0
+    M[2, :] = -math.inf
+    RB = np.empty((ring_rows, N))
+    return (T, Xs, U, Yo, PHo, store_idx, u_idx, y_idx, phi_idx, M, RB)
 
-    ``tab = (dop, A, B, C, E, E3, E5, P, D, AX, CX, n_stages, error_order)``.
-    Returns ``(T, Xs, U, rows, status, fail_index, fail_time, fail_value, nfev, steps,
-    rejected, y_last)``; rows past ``rows`` are unused.
+
+@_jit
+def finish_metrics(rec, rows, ok, y_last, si, window, out):
+    """Per-subsystem metrics of SimulationResult.summary() from the running ones of ``rec``.
+
+    ``out[i] = (ultimate_bound, settling_time, iae_x1, max_abs_u, final_Pihat)``, NaN for
+    "None"; the ultimate bound is the max of |x_{i,1}| over the rows within ``window`` of the
+    last row (read from the ring buffer).
     """
-    dop, A, B, C, E, E3, E5, P, DD, AX, CX, n_stages, err_order = tab
-    n = X0.size
+    T = rec[0]
+    M = rec[9]
+    RB = rec[10]
+    R = RB.shape[0]
+    N = si.shape[0]
+    t_last = T[rows - 1]
+    ub = np.full(N, -math.inf)
+    for r in range(max(0, rows - R), rows):
+        if T[r] >= t_last - window:
+            slot = r % R
+            for i in range(N):
+                v = RB[slot, i]
+                if v > ub[i] or math.isnan(v):
+                    ub[i] = v
+    for i in range(N):
+        last_out = int(M[0, i])
+        if not ok:
+            st = math.nan
+        elif last_out < 0:
+            st = T[0]
+        elif last_out + 1 < rows:
+            st = T[last_out + 1]
+        else:
+            st = math.nan
+        out[i, 0] = ub[i]
+        out[i, 1] = st
+        out[i, 2] = M[1, i]
+        out[i, 3] = M[2, i]
+        out[i, 4] = y_last[si[i, 3] - 1] if si[i, 4] == 0 else math.nan
+
+
+# Carry of an integration split into calls (progress reporting): ``C`` float (12,)
+#     [t, h_abs, nfev, steps, rejected, filled, status, fail index, fail time, fail value,
+#      started, rows]
+# plus the state ``Y`` (n,) and the FSAL derivative ``F`` (n,). A run split at any stop times
+# takes exactly the steps of one call.
+C_T, C_H, C_NFEV, C_STEPS, C_REJ, C_FILLED, C_STATUS, C_FIDX, C_FTIME, C_FVAL = range(10)
+C_STARTED, C_ROWS = 10, 11
+
+
+@_jit
+def new_carry(X0):
+    """Carry ``(C, Y, F)`` of a run starting from the full closed-loop state ``X0``."""
+    C = np.zeros(12)
+    C[C_FIDX] = -1.0
+    C[C_FTIME] = math.nan
+    C[C_FVAL] = math.nan
+    return C, X0.copy(), np.empty(X0.size)
+
+
+@_jit
+def _integrate(S, t_grid, rec, C, Y, F, t_stop, rtol, atol, max_step, bound, max_nfev, tab, band):
+    """Integrate the closed loop from the carry ``(C, Y, F)`` over ``t_grid`` until the first
+    accepted step that reaches ``t_stop`` (inf: the horizon), recording rows into ``rec``;
+    see the module docstring. ``tab = (dop, A, B, C, E, E3, E5, P, D, AX, CX, n_stages,
+    error_order)``. Updates the carry in place (rows past ``C[C_ROWS]`` are unused)."""
+    dop, A, B, CC, E, E3, E5, P, DD, AX, CX, n_stages, err_order = tab
+    n = Y.size
     N = S[6].shape[0]
     u = np.zeros(N)
     phi = np.zeros(N)
@@ -191,62 +301,65 @@ def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, 
     K = np.empty((n_stages + 1 + n_extra, n))
     Q = np.empty((max(P.shape[1], DD.shape[0] + 3), n))
     G = t_grid.size
-    T = np.empty(G + 1)
-    Xs = np.empty((G + 1, store_idx.size))
-    U = np.zeros((G + 1 if want_u else 1, N))
-    y = X0.copy()
+    y = Y.copy()
     ynew = np.empty(n)
     ytmp = np.empty(n)
-    f = np.empty(n)
-    t = t_grid[0]
+    f = F
     t_end = t_grid[G - 1]
-    nfev = 0
-    steps = 0
-    rejected_steps = 0
-    status = ST_OK
-    fidx = -1
-    ftime = math.nan
-    fval = math.nan
+    t = C[C_T]
+    h_abs = C[C_H]
+    nfev = int(C[C_NFEV])
+    steps = int(C[C_STEPS])
+    rejected_steps = int(C[C_REJ])
+    filled = int(C[C_FILLED])
+    status = int(C[C_STATUS])
+    fidx = int(C[C_FIDX])
+    ftime = C[C_FTIME]
+    fval = C[C_FVAL]
     exponent = -1.0 / (err_order + 1.0)
-    _sample(t, y, S, 0, T, Xs, U, store_idx, u, phi, scratch, want_u)
-    filled = 1
-    if t_end > t:
-        _rhs_call(t, y, f, S, u, phi)
-        nfev += 1
-        bad = _first_bad(f)
-        if bad >= 0:
-            status, fidx, ftime, fval = ST_NONFINITE, bad, t, f[bad]
-    h_abs = 0.0
-    if t_end > t and status == ST_OK:  # select_initial_step (SciPy, Hairer II.4)
-        interval = t_end - t
-        d0 = 0.0
-        d1 = 0.0
-        for q in range(n):
-            sc = atol + abs(y[q]) * rtol
-            d0 += (y[q] / sc) ** 2
-            d1 += (f[q] / sc) ** 2
-        d0 = math.sqrt(d0 / n)
-        d1 = math.sqrt(d1 / n)
-        h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-        h0 = min(h0, interval)
-        for q in range(n):
-            ytmp[q] = y[q] + h0 * f[q]
-        _rhs_call(t + h0, ytmp, K[1], S, u, phi)
-        nfev += 1
-        bad = _first_bad(K[1])
-        if bad >= 0:
-            status, fidx, ftime, fval = ST_NONFINITE, bad, t + h0, K[1, bad]
-        d2 = 0.0
-        for q in range(n):
-            sc = atol + abs(y[q]) * rtol
-            d2 += ((K[1, q] - f[q]) / sc) ** 2
-        d2 = math.sqrt(d2 / n) / h0
-        if d1 <= 1e-15 and d2 <= 1e-15:
-            h1 = max(1e-6, h0 * 1e-3)
-        else:
-            h1 = (0.01 / max(d1, d2)) ** (1.0 / (err_order + 1.0))
-        h_abs = min(100.0 * h0, h1, interval, max_step)
-    while t_end > t and status == ST_OK:
+    if C[C_STARTED] == 0.0:
+        C[C_STARTED] = 1.0
+        t = t_grid[0]
+        _sample(t, y, S, 0, rec, u, phi, scratch, band)
+        filled = 1
+        if t_end > t:
+            _rhs_call(t, y, f, S, u, phi)
+            nfev += 1
+            bad = _first_bad(f)
+            if bad >= 0:
+                status, fidx, ftime, fval = ST_NONFINITE, bad, t, f[bad]
+        if t_end > t and status == ST_OK:  # select_initial_step (SciPy, Hairer II.4)
+            interval = t_end - t
+            d0 = 0.0
+            d1 = 0.0
+            for q in range(n):
+                sc = atol + abs(y[q]) * rtol
+                d0 += (y[q] / sc) ** 2
+                d1 += (f[q] / sc) ** 2
+            d0 = math.sqrt(d0 / n)
+            d1 = math.sqrt(d1 / n)
+            h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+            h0 = min(h0, interval)
+            for q in range(n):
+                ytmp[q] = y[q] + h0 * f[q]
+            _rhs_call(t + h0, ytmp, K[1], S, u, phi)
+            nfev += 1
+            bad = _first_bad(K[1])
+            if bad >= 0:
+                status, fidx, ftime, fval = ST_NONFINITE, bad, t + h0, K[1, bad]
+            d2 = 0.0
+            for q in range(n):
+                sc = atol + abs(y[q]) * rtol
+                d2 += ((K[1, q] - f[q]) / sc) ** 2
+            d2 = math.sqrt(d2 / n) / h0
+            if d1 <= 1e-15 and d2 <= 1e-15:
+                h1 = max(1e-6, h0 * 1e-3)
+            else:
+                h1 = (0.01 / max(d1, d2)) ** (1.0 / (err_order + 1.0))
+            h_abs = min(100.0 * h0, h1, interval, max_step)
+    elif status != ST_OK:
+        return
+    while t_end > t and status == ST_OK and t < t_stop:
         min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
         if h_abs > max_step:
             h_abs = max_step
@@ -276,7 +389,7 @@ def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, 
                         for r in range(s):
                             acc += A[s, r] * K[r, q]
                         ytmp[q] = y[q] + acc * h
-                    ts = t + C[s] * h
+                    ts = t + CC[s] * h
                 else:
                     yin = ynew
                     for q in range(n):
@@ -392,7 +505,7 @@ def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, 
                             p *= x
                             v += Q[m, q] * p
                         ytmp[q] = h * v + y[q]
-                _sample(t_grid[g], ytmp, S, g, T, Xs, U, store_idx, u, phi, scratch, want_u)
+                _sample(t_grid[g], ytmp, S, g, rec, u, phi, scratch, band)
             filled = hi
         kmax = -1
         big = -1.0
@@ -414,88 +527,83 @@ def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, 
             break
         if t >= t_end:
             break
-    rows = filled
-    if status != ST_OK and t > T[filled - 1]:  # keep the failure state as the last row
-        _sample(t, y, S, filled, T, Xs, U, store_idx, u, phi, scratch, want_u)
-        rows = filled + 1
-    return T, Xs, U, rows, status, fidx, ftime, fval, nfev, steps, rejected_steps, y
+    if status != ST_OK:
+        rows = filled
+        if t > rec[0][filled - 1]:  # keep the failure state as the last row
+            _sample(t, y, S, filled, rec, u, phi, scratch, band)
+            rows = filled + 1
+        C[C_ROWS] = rows
+    else:
+        C[C_ROWS] = filled
+    for q in range(n):
+        Y[q] = y[q]
+    C[C_T] = t
+    C[C_H] = h_abs
+    C[C_NFEV] = nfev
+    C[C_STEPS] = steps
+    C[C_REJ] = rejected_steps
+    C[C_FILLED] = filled
+    C[C_STATUS] = status
+    C[C_FIDX] = fidx
+    C[C_FTIME] = ftime
+    C[C_FVAL] = fval
 
 
 @_jit
-def run_one(S, x0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, want_u):
-    """One run from the plant initial state ``x0`` (controllers initialised inside)."""
+def initial_state(S, x0, t0):
+    """The full closed-loop X(0) from the plant ``x0`` (controllers initialised inside)."""
     X0 = np.empty(S[6][S[6].shape[0] - 1, 3])
-    _initial_state(t_grid[0], x0, S, X0)
-    return _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, want_u)
+    _initial_state(t0, x0, S, X0)
+    return X0
 
 
 @_jit
-def _metrics(T, Xs, U, rows, ok, y_last, si, band, window, out):
-    """Per-subsystem metrics of SimulationResult.summary() from x_{i,1} (Xs) and u (U).
-
-    ``out[i] = (ultimate_bound, settling_time, iae_x1, max_abs_u, final_Pihat)``, NaN for
-    "None".
-    """
-    N = si.shape[0]
-    t_last = T[rows - 1]
-    # rows outer, subsystems inner: Xs and U are read in their memory order (row-major), so a
-    # ring of 10^4 subsystems does not stride through the histories once per subsystem
-    ub = np.full(N, -math.inf)
-    last_out = np.full(N, -1)
-    iae = np.zeros(N)
-    mu = np.full(N, -math.inf)
-    for r in range(rows):
-        in_window = T[r] >= t_last - window
-        dt = T[r] - T[r - 1] if r > 0 else 0.0
-        for i in range(N):
-            v = abs(Xs[r, i])
-            if in_window and (v > ub[i] or math.isnan(v)):
-                ub[i] = v
-            if v > band:
-                last_out[i] = r
-            if r > 0:
-                iae[i] += 0.5 * dt * (v + abs(Xs[r - 1, i]))
-            w = abs(U[r, i])
-            if w > mu[i] or math.isnan(w):
-                mu[i] = w
-    for i in range(N):
-        if not ok:
-            st = math.nan
-        elif last_out[i] < 0:
-            st = T[0]
-        elif last_out[i] + 1 < rows:
-            st = T[last_out[i] + 1]
-        else:
-            st = math.nan
-        out[i, 0] = ub[i]
-        out[i, 1] = st
-        out[i, 2] = iae[i]
-        out[i, 3] = mu[i]
-        out[i, 4] = y_last[si[i, 3] - 1] if si[i, 4] == 0 else math.nan
+def run_one(S, x0, t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band):
+    """One whole run from the plant initial state ``x0`` into ``rec``; returns the carry."""
+    C, Y, F = new_carry(initial_state(S, x0, t_grid[0]))
+    _integrate(S, t_grid, rec, C, Y, F, math.inf, rtol, atol, max_step, bound, max_nfev, tab, band)
+    return C, Y
 
 
 @_jit_parallel
 def run_batch(S, x0s, CPs, PHs, t_grid, rtol, atol, max_step, bound, max_nfev, tab, band, window):
     """Runs ``r = 0..R-1`` in parallel (prange): plant x0 ``x0s[r]``, gains ``CPs[r]``,
     sensitivity overrides ``PHs[r]`` (N, 4); per-run metrics, outcome and counters, no
-    trajectories."""
+    trajectories (the metrics are accumulated while sampling the grid)."""
     R = x0s.shape[0]
     si = S[6]
     N = si.shape[0]
     metrics = np.empty((R, N, 5))
     info = np.empty((R, 7))  # status, fail index, fail time, fail value, nfev, steps, rejected
-    store_idx = si[:, 1].copy()
+    none = np.empty(0, dtype=np.int64)
+    G = t_grid.size
+    ring = _window_rows(t_grid, window)
     for r in prange(R):
         Sr = (S[0], S[1], S[2], S[3], S[4], S[5], si, CPs[r], PHs[r], S[9], S[10])
-        T, Xs, U, rows, status, fidx, ftime, fval, nfev, steps, rej, y_last = run_one(
-            Sr, x0s[r], t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, True
-        )
-        _metrics(T, Xs, U, rows, status == ST_OK, y_last, si, band, window, metrics[r])
+        rec = new_record(G, 0, none, none, none, none, N, ring)
+        C, Y = run_one(Sr, x0s[r], t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band)
+        status = int(C[C_STATUS])
+        finish_metrics(rec, int(C[C_ROWS]), status == ST_OK, Y, si, window, metrics[r])
         info[r, 0] = status
-        info[r, 1] = fidx
-        info[r, 2] = ftime
-        info[r, 3] = fval
-        info[r, 4] = nfev
-        info[r, 5] = steps
-        info[r, 6] = rej
+        info[r, 1] = C[C_FIDX]
+        info[r, 2] = C[C_FTIME]
+        info[r, 3] = C[C_FVAL]
+        info[r, 4] = C[C_NFEV]
+        info[r, 5] = C[C_STEPS]
+        info[r, 6] = C[C_REJ]
     return metrics, info
+
+
+@_jit
+def _window_rows(t_grid, window):
+    """Ring-buffer rows for the ultimate-bound window: the most grid points within any
+    ``window`` ending at a grid point, plus the failure row and one spare."""
+    G = t_grid.size
+    best = 1
+    lo = 0
+    for g in range(G):
+        while t_grid[lo] < t_grid[g] - window:
+            lo += 1
+        if g - lo + 1 > best:
+            best = g - lo + 1
+    return min(G + 1, best + 2)
