@@ -46,7 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ..scenarios.schema import CONTROLLER_TYPES
+from ..scenarios.schema import CONTROLLER_TYPES, one_line
 from ..sweep.spec import AXES, GAIN_FIELDS, RandomAxis, spec_from_dict
 
 #: per-run metrics an objective or constraint may name (max over subsystems)
@@ -172,6 +172,8 @@ def load_tune_spec(path: str | Path) -> TuneSpec:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{src}: toml: not valid TOML: {exc}") from None
+    except RecursionError:  # tomllib recurses into nested arrays/inline tables
+        raise InputError(f"{src}: toml: arrays or tables nested too deeply") from None
     spec = tune_spec_from_dict(data, source=src, default_name=path.stem)
     from ..scenarios.registry import SHIPPED
 
@@ -188,8 +190,8 @@ def tune_spec_from_dict(
 ) -> TuneSpec:
     """Validate a parsed spec table (the TOML layout) into a :class:`TuneSpec`."""
 
-    def fail(fld: str, msg: str):
-        raise InputError(f"{source}: {fld}: {msg}")
+    def fail(fld: str, msg: str):  # one line whatever the keys hold (newlines, very long)
+        raise InputError(f"{source}: {one_line(fld, 120)}: {one_line(msg)}")
 
     if not isinstance(data, Mapping):
         fail("file", "top level must be a table")
@@ -448,7 +450,10 @@ def _solver(table: Mapping, prefix: str, fail) -> Solver:
 def _number(value, fld: str, fail) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         fail(fld, f"expected a number, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond the float range (TOML allows any length)
+        fail(fld, f"must be finite, got an integer of {len(str(abs(value)))} digits")
     if not math.isfinite(v):
         fail(fld, f"must be finite, got {v}")
     return v
