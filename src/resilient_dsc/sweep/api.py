@@ -1,4 +1,4 @@
-"""``sweep(spec, out=..., client=None)``: plan, resume, run on Dask, store, plot (issue 5)."""
+"""``sweep(spec, out=..., client=None)``: plan, resume or retry, run on Dask, store, plot."""
 
 from __future__ import annotations
 
@@ -13,8 +13,15 @@ import pyarrow as pa
 
 from ..errors import InputError
 from . import store
-from .execute import connect, default_batch_size, local_cluster, n_workers_of, run_units
-from .plan import Plan, fingerprint, make_plan
+from .execute import (
+    connect,
+    default_batch_size,
+    local_cluster,
+    n_workers_of,
+    run_units,
+    warm_up,
+)
+from .plan import Plan, fingerprint, identity, make_plan, run_settings_of
 from .progress import Progress
 from .run import run_task
 from .spec import SweepSpec, load_spec, spec_from_dict
@@ -52,19 +59,39 @@ def as_spec(spec: SweepSpec | Mapping | str | Path) -> SweepSpec:
     return load_spec(spec)
 
 
-def prepare(spec: SweepSpec, out: Path) -> tuple[Plan, dict, pa.Table | None]:
-    """Everything before a worker starts: plan, folder check, existing results, backend."""
+def prepare(
+    spec: SweepSpec, out: Path, retry_failed: bool = False
+) -> tuple[Plan, dict, pa.Table | None, dict]:
+    """Everything before a worker starts: plan, folder check, existing results, backend.
+
+    Returns ``(plan, meta, existing rows, changed)``; ``changed`` maps each integrator
+    setting (:data:`~.plan.RETRY_SETTINGS`) that differs from the folder's to ``[old, new]``:
+    allowed only with ``retry_failed`` (the failed rows are rerun with the new settings).
+    """
     plan = make_plan(spec)
     if not plan.runs:
         raise InputError(f"{spec.source}: grid: the sweep has no runs")
-    fp = fingerprint(plan)
+    fp, ident, settings_now = fingerprint(plan), identity(plan), run_settings_of(plan)
     meta = store.read_meta(out)
+    changed: dict = {}
     if meta is not None and meta.get("fingerprint") != fp:
-        raise InputError(
-            f"{out / store.META}: fingerprint: the results in {out} come from a different "
-            f"sweep (scenario, settings or axes differ: {meta.get('fingerprint')} != {fp}); "
-            "use another --out folder or delete this one"
-        )
+        same_rows = meta.get("identity") == ident
+        if same_rows:
+            old = meta.get("run_settings") or {}
+            changed = {k: [old.get(k), v] for k, v in settings_now.items() if old.get(k) != v}
+        if not (same_rows and retry_failed):
+            hint = "use another --out folder or delete this one"
+            if same_rows:
+                what = ", ".join(f"{k} {a} -> {b}" for k, (a, b) in changed.items())
+                hint = (
+                    f"only the integrator settings differ ({what}): add --retry-failed to "
+                    f"rerun the failed rows with them, or {hint}"
+                )
+            raise InputError(
+                f"{out / store.META}: fingerprint: the results in {out} come from a different "
+                f"sweep (scenario, settings or axes differ: {meta.get('fingerprint')} != {fp}); "
+                + hint
+            )
     if meta is not None:  # resume with what the earlier sessions used
         # the backend of the first session, so every row of a folder comes from one backend
         backend, why = meta["backend"], meta.get("backend_reason", "")
@@ -78,6 +105,8 @@ def prepare(spec: SweepSpec, out: Path) -> tuple[Plan, dict, pa.Table | None]:
     meta = dict(meta or {})
     meta.update(
         fingerprint=fp,
+        identity=ident,
+        run_settings=settings_now,
         spec=spec.source,
         name=spec.name,
         scenario=spec.scenario,
@@ -94,7 +123,23 @@ def prepare(spec: SweepSpec, out: Path) -> tuple[Plan, dict, pa.Table | None]:
         n_rows=plan.n_units,
     )
     existing = store.read_results(out, store.results_schema(plan.axis_columns))
-    return plan, meta, existing
+    return plan, meta, existing, changed
+
+
+def failed_keys(table: pa.Table | None) -> set[tuple[str, str]]:
+    """(run_id, controller) of the ``failed`` rows of ``table``."""
+    if table is None:
+        return set()
+    return {
+        (r, c)
+        for r, c, s in zip(
+            table["run_id"].to_pylist(),
+            table["controller"].to_pylist(),
+            table["status"].to_pylist(),
+            strict=True,
+        )
+        if s == "failed"
+    }
 
 
 def sweep(
@@ -107,6 +152,9 @@ def sweep(
     progress: bool = True,
     plots: bool = True,
     task_fn: Callable = run_task,
+    retry_failed: bool = False,
+    dashboard: bool = False,
+    security=None,
 ) -> pa.Table:
     """Run (or resume) a sweep and return its results table.
 
@@ -117,12 +165,22 @@ def sweep(
     out : path
         Output folder: ``results.parquet/`` (part files), ``sweep.json``, figures.
     client : distributed.Client, optional
-        Use this client. Else ``scheduler`` (``tcp://host:port``) is connected to, else a
-        LocalCluster of ``workers`` processes (1 thread each) is started for this call.
+        Use this client. Else ``scheduler`` (``tcp://host:port`` or ``tls://host:port``) is
+        connected to, else a LocalCluster of ``workers`` processes (1 thread each, every
+        socket on 127.0.0.1) is started for this call.
     progress, plots : bool
-        Progress bar on stderr; ``map_<controller>.png`` and ``boundary.png`` in ``out``.
+        Progress on stderr; ``map_<controller>.png`` and ``boundary.png`` in ``out``.
     task_fn : callable
         The task function (default :func:`~.run.run_task`), replaceable for tests.
+    retry_failed : bool
+        Rerun exactly the ``failed`` rows of ``out`` (nothing else); their new rows replace
+        them atomically. Only then may the integrator settings (``method``, ``rtol``,
+        ``atol``, ``max_step``, ``max_nfev``) differ from the folder's; ``sweep.json``
+        records the change in the session.
+    dashboard : bool
+        Start the LocalCluster's dashboard (127.0.0.1, ephemeral port; URL on stderr).
+    security : distributed.security.Security, optional
+        TLS settings for ``scheduler`` (default: Dask's configuration).
 
     Returns
     -------
@@ -134,37 +192,74 @@ def sweep(
     """
     spec = as_spec(spec)
     out = Path(out)
-    plan, meta, existing = prepare(spec, out)
+    plan, meta, existing, changed = prepare(spec, out, retry_failed)
     done = store.done_keys(existing)
-    todo = [(p, c) for p, c in plan.units if (p.run_id, c) not in done]
-    already = plan.n_units - len(todo)
     schema = store.results_schema(plan.axis_columns)
-    if todo:
+    if retry_failed:
+        bad = failed_keys(existing)
+        todo = [(p, c) for p, c in plan.units if (p.run_id, c) in bad]
+        missing = sum((p.run_id, c) not in done for p, c in plan.units)
+        already = plan.n_units - len(todo) - missing
+        if missing and progress:
+            print(
+                f"sweep: {missing} simulations of this spec are not in {out} yet; "
+                "--retry-failed reruns only the failed ones (rerun without it to add them)",
+                file=sys.stderr,
+            )
+    else:
+        todo = [(p, c) for p, c in plan.units if (p.run_id, c) not in done]
+        already = plan.n_units - len(todo)
+    if todo or changed:
         out.mkdir(parents=True, exist_ok=True)
         sessions = meta.setdefault("sessions", [])
         session = {"started": _now(), "todo_rows": len(todo), "already_done": already}
+        generation = 0
+        if retry_failed:
+            generation = store.max_generation(out) + 1
+            session.update(retry_failed=True, generation=generation)
+            if changed:
+                session["run_settings_changed"] = changed
         sessions.append(session)
         store.write_meta(out, meta)
-        writer = store.PartWriter(out, schema, {"sweep": spec.name, "backend": meta["backend"]})
-        bar = Progress(plan.n_units, already, enabled=progress)
+    if todo:
+        writer = store.PartWriter(
+            out, schema, {"sweep": spec.name, "backend": meta["backend"]}, generation
+        )
+        bar = Progress(already + len(todo), already, enabled=progress)
 
         def on_rows(rows):
             writer.write(rows)
             bar.update(len(rows), sum(r["status"] == "failed" for r in rows))
 
-        with _client(client, scheduler, workers) as c:
+        with _client(client, scheduler, workers, dashboard, security, progress) as c:
             n_workers = max(1, n_workers_of(c))
-            size = spec.batch_size or default_batch_size(len(todo), n_workers)
+            backend = plan.settings.backend
+            size = spec.batch_size or default_batch_size(len(todo), n_workers, backend)
+            warm = 0.0
+            if backend == "compiled":
+                t_warm = time.perf_counter()
+                units = list({c_: (p, c_) for p, c_ in todo}.values())  # one per controller
+                try:
+                    warm_up(c, task_fn, plan.ref, plan.settings, units)
+                except Exception:  # a warm-up is an optimisation; the sweep reports failures
+                    pass
+                warm = time.perf_counter() - t_warm
             t0 = time.perf_counter()
             bar.start()
+            # compiled: tasks of a spread of the grid (fixed shuffle) cost about the same, so
+            # the last tasks of the workers end together; rows are keyed, order is free
+            work = spread(todo) if backend == "compiled" else todo
             try:
-                run_units(c, plan.ref, plan.settings, todo, size, on_rows, task_fn)
+                run_units(c, plan.ref, plan.settings, work, size, on_rows, task_fn)
             finally:
                 bar.close()
         wall = time.perf_counter() - t0
+        if retry_failed:
+            session["replaced_rows"] = store.drop_superseded(out, schema)
         session.update(
             finished=_now(),
             wall_s=wall,
+            warmup_s=warm,
             workers=n_workers,
             batch_size=size,
             rows_per_s=len(todo) / wall if wall > 0 else None,
@@ -172,7 +267,10 @@ def sweep(
         )
         store.write_meta(out, meta)
     elif progress:
-        print(f"sweep: all {plan.n_units} simulations already done in {out}", file=sys.stderr)
+        if retry_failed:
+            print(f"sweep: no failed simulations to retry in {out}", file=sys.stderr)
+        else:
+            print(f"sweep: all {plan.n_units} simulations already done in {out}", file=sys.stderr)
     table = ordered(store.read_results(out, schema), plan)
     if plots:
         from .figures import write_figures
@@ -196,14 +294,27 @@ def ordered(table: pa.Table | None, plan: Plan) -> pa.Table:
     return table.take(pa.array(idx, pa.int64())).replace_schema_metadata(None)
 
 
-def _client(client, scheduler, workers):
+def spread(units: list) -> list:
+    """``units`` in a fixed pseudo-random order (seed 0): same input, same order."""
+    import random
+
+    out = list(units)
+    random.Random(0).shuffle(out)
+    return out
+
+
+def _client(client, scheduler, workers, dashboard=False, security=None, progress=True):
     import contextlib
 
     if client is not None:
         return contextlib.nullcontext(client)
     if scheduler is not None:
-        return connect(scheduler)
-    return local_cluster(workers)
+        return connect(scheduler, security=security)
+
+    def show(url):
+        print(f"sweep: Dask dashboard at {url}", file=sys.stderr)
+
+    return local_cluster(workers, dashboard=dashboard, on_dashboard=show)
 
 
 def _now() -> str:

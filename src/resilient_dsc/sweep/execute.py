@@ -30,52 +30,158 @@ WATCH_S = 5.0  #: seconds between checks that the cluster still has workers
 NO_WORKER_S = 120.0  #: give up (resumably) after this long without any worker
 
 
-def default_batch_size(n_units: int, n_workers: int) -> int:
-    """Units per task: about 8 tasks per worker, at most 32 units, at least 1."""
-    return max(1, min(32, math.ceil(n_units / max(1, 8 * n_workers))))
+TASKS_PER_WORKER = 8  #: reference backend: tasks per worker (a run takes 0.1-20 s)
+MAX_BATCH = 32  #: reference backend: at most this many units per task
+BATCH_TASKS_PER_WORKER = 8  #: compiled backend: tasks per worker (one batch call per controller)
+MIN_BATCH, MAX_BATCH_COMPILED = 32, 600  #: compiled backend: units per task
+
+
+def default_batch_size(n_units: int, n_workers: int, backend: str = "reference") -> int:
+    """Units per task.
+
+    Reference backend: about 8 tasks per worker, at most 32 units. Compiled backend (a unit
+    takes a few ms in the batch kernel, so the per-task overhead of Dask and of the part file
+    matters): about 8 tasks per worker, 32 to 600 units each.
+    """
+    workers = max(1, n_workers)
+    if backend == "compiled":
+        size = math.ceil(n_units / (BATCH_TASKS_PER_WORKER * workers))
+        return max(1, min(n_units, max(MIN_BATCH, min(MAX_BATCH_COMPILED, size))))
+    return max(1, min(MAX_BATCH, math.ceil(n_units / (TASKS_PER_WORKER * workers))))
 
 
 def batches(units: list[Unit], size: int) -> list[list[Unit]]:
     return [units[k : k + size] for k in range(0, len(units), size)]
 
 
+LOOPBACK = "127.0.0.1"
+
+
 @contextlib.contextmanager
-def local_cluster(n_workers: int) -> Iterator:
-    """A LocalCluster on loopback: ``n_workers`` processes, 1 thread each."""
+def local_cluster(
+    n_workers: int, *, dashboard: bool = False, security=None, on_dashboard=None
+) -> Iterator:
+    """A LocalCluster on loopback: ``n_workers`` processes, 1 thread each.
+
+    Every socket of the cluster (scheduler, workers, nannies) listens on 127.0.0.1. The
+    dashboard is off unless ``dashboard=True``; then it listens on 127.0.0.1 at an ephemeral
+    port and ``on_dashboard(url)`` is called with its address. ``security``: a
+    :class:`distributed.security.Security` for a TLS cluster (tests).
+    """
     import dask
     from distributed import Client, LocalCluster
 
+    kwargs = {}
+    if security is not None:
+        kwargs.update(security=security, protocol="tls://")
     with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
         cluster = LocalCluster(
             n_workers=n_workers,
             threads_per_worker=1,
             processes=True,
-            host="127.0.0.1",
-            dashboard_address=":0",  # an ephemeral port: never collides with 8787
+            host=LOOPBACK,
+            dashboard_address=f"{LOOPBACK}:0" if dashboard else None,
+            worker_dashboard_address=None,
+            # the scheduler's HTTP server (health and metrics routes; the dashboard only when
+            # asked) on loopback at an ephemeral port: never ":0" (every interface), never
+            # the default 8787 (another cluster may hold it)
+            scheduler_kwargs={"dashboard": dashboard, "dashboard_address": f"{LOOPBACK}:0"},
             silence_logs=logging.ERROR,
+            **kwargs,
         )
     try:
-        with Client(cluster) as client:
+        with Client(cluster, security=security) as client:
+            if dashboard and on_dashboard is not None:
+                on_dashboard(client.dashboard_link)
             yield client
     finally:
         cluster.close()
 
 
+def tls_security(ca_file: str | None, cert: str | None, key: str | None):
+    """The :class:`~distributed.security.Security` of ``--tls-ca-file/--tls-cert/--tls-key``.
+
+    None when no flag is given (then Dask's own configuration applies: the
+    ``distributed.comm.tls`` settings of its config files or ``DASK_DISTRIBUTED__COMM__TLS__*``
+    environment variables). All three flags are needed together: the CA that signed the
+    scheduler's certificate, and this client's certificate and key.
+    """
+    from ..errors import InputError
+
+    given = {"--tls-ca-file": ca_file, "--tls-cert": cert, "--tls-key": key}
+    if all(v is None for v in given.values()):
+        return None
+    missing = [k for k, v in given.items() if v is None]
+    if missing:
+        raise InputError(
+            f"{missing[0]}: missing: a TLS client needs --tls-ca-file, --tls-cert and --tls-key "
+            "(or none of them, to use Dask's distributed.comm.tls configuration)"
+        )
+    for flag, path in given.items():
+        try:
+            with open(path, "rb") as fh:
+                head = fh.read(4096)
+        except OSError as exc:
+            raise InputError(f"{flag}: cannot read {path!r}: {exc.strerror or exc}") from None
+        if b"-----BEGIN" not in head:
+            raise InputError(f"{flag}: {path!r} is not a PEM file")
+    from distributed.security import Security
+
+    return Security(
+        tls_ca_file=str(ca_file),
+        tls_client_cert=str(cert),
+        tls_client_key=str(key),
+        require_encryption=True,
+    )
+
+
 @contextlib.contextmanager
-def connect(address: str) -> Iterator:
-    """A client of an existing ``dask.distributed`` scheduler at ``address``."""
+def connect(address: str, *, security=None, timeout: str = "20s") -> Iterator:
+    """A client of an existing ``dask.distributed`` scheduler at ``address``.
+
+    ``security``: a :class:`distributed.security.Security` (:func:`tls_security`); None uses
+    Dask's configuration (``distributed.comm.tls.*`` for a ``tls://`` address).
+    """
     from distributed import Client
 
     from ..errors import InputError
 
+    if security is not None and not address.startswith("tls://"):
+        raise InputError(f"--scheduler: the TLS flags need a tls:// address, got {address!r}")
     try:
-        client = Client(address, timeout="20s")
-    except (OSError, TimeoutError, ValueError) as exc:
+        client = Client(address, timeout=timeout, security=security)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        hint = ""
+        if address.startswith("tls://"):
+            hint = (
+                " (a TLS scheduler needs the CA and this client's certificate: --tls-ca-file, "
+                "--tls-cert, --tls-key or Dask's distributed.comm.tls configuration)"
+            )
         raise InputError(
-            f"--scheduler: cannot reach a dask scheduler at {address!r}: {exc}"
+            f"--scheduler: cannot reach a dask scheduler at {address!r}: "
+            f"{type(exc).__name__}: {exc}{hint}"
         ) from None
     with client:
         yield client
+
+
+def warm_up(client, task_fn: Callable, ref: ScenarioRef, settings: RunSettings, units) -> None:
+    """Run ``units`` once on every worker with a tiny horizon (loads the compiled kernel).
+
+    Each worker process loads the compiled module from Numba's disk cache on its first batch;
+    doing it here keeps that one-off cost out of the measured sweep rate.
+    """
+    from dataclasses import replace
+
+    T = min(settings.output_step, settings.horizon)
+    tiny = replace(settings, horizon=T, output_step=T)
+    futures = [
+        client.submit(task_fn, ref, tiny, units, workers=[w], pure=False, allow_other_workers=True)
+        for w in client.nthreads()
+    ]
+    from distributed import wait
+
+    wait(futures, timeout=600)
 
 
 def n_workers_of(client, default: int = 1) -> int:

@@ -205,6 +205,19 @@ def make_plan(spec: SweepSpec, backend: str = "reference") -> Plan:
     return Plan(spec, ref, base, settings, runs, columns_of(spec, base.N))
 
 
+#: settings that only decide how hard the integrator tries: a ``--retry-failed`` session may
+#: change them (the rows it reruns use the new values; sweep.json records the change)
+RETRY_SETTINGS = ("method", "rtol", "atol", "max_step", "max_nfev")
+
+
+def run_settings_of(plan: Plan) -> dict:
+    """The integrator settings of :data:`RETRY_SETTINGS` (None: not given)."""
+    solver = dict(plan.settings.solver)
+    out = {k: solver.get(k) for k in RETRY_SETTINGS if k != "max_nfev"}
+    out["max_nfev"] = plan.settings.max_nfev
+    return out
+
+
 def fingerprint(plan: Plan) -> str:
     """What must match for a folder's results to be resumed: scenario text, settings, axes.
 
@@ -220,6 +233,25 @@ def fingerprint(plan: Plan) -> str:
         "solver": [list(kv) for kv in s.solver],
         "divergence_bound": s.divergence_bound,
         "max_nfev": s.max_nfev,
+        "replaces_phi": s.replaces_phi,
+        "axes": list(plan.axis_columns),
+    }
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def identity(plan: Plan) -> str:
+    """:func:`fingerprint` without the integrator settings of :data:`RETRY_SETTINGS`.
+
+    What a row means (scenario, horizon, grid step, stable and divergence bounds, axes):
+    it must match even for ``--retry-failed``.
+    """
+    s = plan.settings
+    data = {
+        "scenario": plan.ref.text if plan.ref.text is not None else plan.ref.label,
+        "horizon": s.horizon,
+        "output_step": s.output_step,
+        "stable_bound": s.stable_bound,
+        "divergence_bound": s.divergence_bound,
         "replaces_phi": s.replaces_phi,
         "axes": list(plan.axis_columns),
     }

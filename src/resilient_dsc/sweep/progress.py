@@ -1,4 +1,8 @@
-"""A plain text progress bar on stderr: done/total, already done, failures, rate, ETA."""
+"""Sweep progress on stderr with tqdm: done/total, already done, failures, rate, ETA.
+
+On a terminal a tqdm bar redraws in place; elsewhere (a log file, a pipe, a test) nothing
+is printed while the sweep runs and one final line says what was done.
+"""
 
 from __future__ import annotations
 
@@ -6,8 +10,7 @@ import sys
 import time
 from typing import TextIO
 
-WIDTH = 30  #: characters of the bar
-QUIET_INTERVAL = 5.0  #: seconds between lines when stderr is not a terminal
+from tqdm import tqdm
 
 
 def format_eta(seconds: float | None) -> str:
@@ -19,14 +22,18 @@ def format_eta(seconds: float | None) -> str:
 
 
 class Progress:
-    """Counts finished simulations (one per (run, controller) row); redraws in place on a terminal.
+    """Counts finished simulations (one per (run, controller) row).
 
     Parameters
     ----------
     total : int
         Rows of the whole sweep.
     already : int
-        Rows found in the output folder (resume); shown separately, not in the rate.
+        Rows found in the output folder (resume); counted in done/total, not in the rate.
+    stream : text stream, optional
+        Default ``sys.stderr``; a bar only when it is a terminal.
+    enabled : bool
+        False: print nothing at all.
     """
 
     def __init__(
@@ -38,7 +45,7 @@ class Progress:
         self.enabled = enabled
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
         self.t0 = time.perf_counter()
-        self._last = -1e9
+        self.bar: tqdm | None = None
 
     @property
     def done(self) -> int:
@@ -50,43 +57,52 @@ class Progress:
         return self.done_now / dt if dt > 0 else 0.0
 
     def line(self) -> str:
-        frac = self.done / self.total if self.total else 1.0
-        fill = int(round(WIDTH * frac))
+        """The final line (and the text of the bar's counters)."""
         rate = self.rate()
         left = self.total - self.done
         eta = left / rate if rate > 0 else (0.0 if left == 0 else None)
         return (
-            f"sweep [{'#' * fill}{'.' * (WIDTH - fill)}] {self.done}/{self.total} simulations "
-            f"({self.already} already done) failed {self.failed} | {rate:.2f} sims/s | "
-            f"ETA {format_eta(eta)}"
+            f"sweep: {self.done}/{self.total} simulations ({self.already} already done) "
+            f"failed {self.failed} | {rate:.2f} sims/s | "
+            f"{'ETA ' + format_eta(eta) if left else 'took ' + format_eta(self.elapsed())}"
         )
 
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
     def start(self) -> None:
-        self.draw(force=True)
+        self.t0 = time.perf_counter()
+        if self.enabled and self.tty:
+            self.bar = tqdm(
+                total=self.total,
+                initial=self.already,
+                file=self.stream,
+                desc="sweep",
+                unit="sim",
+                dynamic_ncols=True,
+                smoothing=0.1,
+                bar_format="{desc} {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} simulations "
+                "{postfix} [{elapsed}<{remaining}, {rate_fmt}]",
+            )
+            self._postfix()
+
+    def _postfix(self) -> None:
+        self.bar.set_postfix_str(f"({self.already} already done) failed {self.failed}")
 
     def update(self, rows: int, failed: int = 0) -> None:
         self.done_now += rows
         self.failed += failed
-        self.draw()
-
-    def draw(self, force: bool = False) -> None:
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if self.tty:
-            self.stream.write("\r" + self.line())
-        elif force or now - self._last >= QUIET_INTERVAL or self.done == self.total:
-            self.stream.write(self.line() + "\n")
-            self._last = now
-        else:
-            return
-        self.stream.flush()
+        if self.bar is not None:
+            if failed:
+                self._postfix()
+            self.bar.update(rows)
 
     def close(self) -> None:
         if not self.enabled:
             return
-        if self.tty:
-            self.stream.write("\r" + self.line() + "\n")
-        elif self.done != self.total or self.done_now == 0:
-            self.stream.write(self.line() + "\n")
+        if self.bar is not None:
+            self._postfix()
+            self.bar.close()
+            self.bar = None
+        self.stream.write(self.line() + "\n")
         self.stream.flush()

@@ -1,7 +1,12 @@
-"""One sweep run: base scenario + axis values -> simulation -> one result row (issue 5).
+"""Sweep runs: base scenario + axis values -> simulations -> one result row per run.
 
-Everything here runs on a worker and is independent of Dask and of any batch API: a task
-is a plain call of :func:`run_task` on a list of (run, controller) units.
+Everything here runs on a worker and is independent of Dask: a task is a plain call of
+:func:`run_task` on a list of (run, controller) units. On the compiled backend a task groups
+its units by controller and runs each group in one :func:`~resilient_dsc.sim.batch.simulate_batch`
+call: every axis (phi amplitude, frequency and phases, x0 scale, gains) is a per-run parameter
+of the one compiled kernel of the scenario, so no point recompiles anything
+(:func:`variation_of`). The reference backend runs unit by unit through
+:func:`~resilient_dsc.simulate` (:func:`run_one`).
 
 Metric aggregation over the subsystems of a run (from :meth:`SimulationResult.summary`):
 
@@ -19,14 +24,14 @@ from __future__ import annotations
 import math
 import time
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from functools import lru_cache
 from typing import Any
 
 from ..control.gains import DominationGains, GainError, Gains, ProposedGains
 from ..errors import InputError
-from ..scenarios.expr import parse
 from ..scenarios.schema import Scenario
+from ..sim.batch import sine_sensitivity
 
 #: result columns after the axis columns, in table order
 METRICS = ("ultimate_bound", "settling_time", "max_abs_u", "iae_x1", "final_Pihat_max")
@@ -125,7 +130,7 @@ def controller_gains(
 ) -> list[Gains]:
     """Per-subsystem gains of ``controller`` with the sweep's gain axes applied.
 
-    ``domination``: the subsystem's own domination gains or the defaults of SPEC §6, with
+    ``domination``: the subsystem's own domination gains or the defaults of docs/method.md §6, with
     ``L`` (from the gain rule, computed once per sweep on the driver) where none is given.
     """
     out: list[Gains] = []
@@ -148,18 +153,13 @@ def controller_gains(
     return out
 
 
-def sensitivity_expr(a: float, w: float, p: float):
-    """phi_i(t) = 1 + a sin(w t + p) as an expression tree (numbers formatted here)."""
-    return parse(f"1 + {float(a)!r}*sin({float(w)!r}*t + {float(p)!r})", frozenset({"t"}))
-
-
 def run_scenario(base: Scenario, point: RunPoint, controller: str, settings: RunSettings):
     """The scenario of one (run, controller): phi_i, x0 and gains replaced."""
     scenario = base
     if settings.replaces_phi:
         a, w = point.get("phi_amplitude"), point.get("phi_frequency")
         exprs = [
-            sensitivity_expr(a, w, point.get(f"phi_phase_{i}", 0.0)) for i in range(1, base.N + 1)
+            sine_sensitivity(a, w, point.get(f"phi_phase_{i}", 0.0)) for i in range(1, base.N + 1)
         ]
         scenario = scenario.with_sensitivities(exprs)
     scale = point.get("x0_scale")
@@ -248,7 +248,114 @@ def _finite_or_none(v):
     return None if v is None or not math.isfinite(v) else v
 
 
+# ----------------------------------------------------------------------------- batches
+def gain_fields(g: Gains) -> dict[str, Any]:
+    """The settable fields of ``g`` (what a ``gains`` variation may override)."""
+    return {f.name: getattr(g, f.name) for f in fields(g) if f.name not in ("adaptive", "n")}
+
+
+def variation_of(
+    base: Scenario, point: RunPoint, controller: str, settings: RunSettings, gains0: list[Gains]
+) -> dict[str, Any]:
+    """The :func:`~resilient_dsc.sim.batch.simulate_batch` variation of one (run, controller).
+
+    The same scenario as :func:`run_scenario`: ``phi_sine`` for the phi axes (phases default
+    0), ``x0_scale``, and ``gains`` as per-subsystem dicts of the fields where the gains of
+    this point (:func:`controller_gains`, i.e. :func:`apply_gain`) differ from ``gains0``,
+    the gains the batch's scenario carries.
+    """
+    var: dict[str, Any] = {}
+    if settings.replaces_phi:
+        var["phi_sine"] = {
+            "amplitude": point.get("phi_amplitude"),
+            "frequency": point.get("phi_frequency"),
+            "phase": [point.get(f"phi_phase_{i}", 0.0) for i in range(1, base.N + 1)],
+        }
+    scale = point.get("x0_scale")
+    if scale is not None:
+        var["x0_scale"] = scale
+    overrides = gain_overrides(point)
+    if overrides:
+        gains = controller_gains(base, controller, overrides, settings.domination_L)
+        per_sub = []
+        for g, g0 in zip(gains, gains0, strict=True):
+            new, old = gain_fields(g), gain_fields(g0)
+            per_sub.append({k: v for k, v in new.items() if v != old[k]} or None)
+        if any(per_sub):
+            var["gains"] = per_sub
+    return var
+
+
+def run_group(
+    base: Scenario, points: list[RunPoint], controller: str, settings: RunSettings
+) -> list[dict[str, Any]]:
+    """Rows of ``points`` under one controller from one compiled batch call (never raises).
+
+    Numba runs 1 thread here: a Dask worker is one process per core. If the batch call
+    itself raises (it checks every variation first), the points run one by one through
+    :func:`run_one`, which turns each problem into that run's ``failed`` row.
+    """
+    from ..sim.batch import simulate_batch
+
+    t0 = time.perf_counter()
+    try:
+        # the first point's gains: a domination L given only by a gain.L axis is never None
+        gains0 = controller_gains(
+            base, controller, gain_overrides(points[0]), settings.domination_L
+        )
+        scenario = base.with_gains(gains0)
+        variations = [variation_of(base, p, controller, settings, gains0) for p in points]
+        results = simulate_batch(
+            scenario,
+            variations,
+            backend="compiled",
+            workers=1,
+            horizon=settings.horizon,
+            output_step=settings.output_step,
+            divergence_bound=settings.divergence_bound,
+            max_nfev=settings.max_nfev,
+            **dict(settings.solver),
+        )
+    except Exception:  # the per-run path words each run's failure
+        return [run_one(base, p, controller, settings) for p in points]
+    wall = (time.perf_counter() - t0) / max(1, len(points))
+    return [
+        batch_row(p, controller, r, settings, wall) for p, r in zip(points, results, strict=True)
+    ]
+
+
+def batch_row(
+    point: RunPoint, controller: str, result: dict, settings: RunSettings, wall_s: float
+) -> dict[str, Any]:
+    """The result row of one run of a batch (same columns and rules as :func:`run_one`)."""
+    try:
+        metrics = aggregate(result["subsystems"])
+    except Exception as exc:  # a failed run is data
+        return failed_row(point, controller, f"{type(exc).__name__}: {exc}", wall_s)
+    status = classify(result["status"], metrics["ultimate_bound"], settings.stable_bound)
+    row = base_row(point, controller)
+    row.update(status=status, message="" if result["status"] == "ok" else result["message"])
+    row.update({k: _finite_or_none(v) for k, v in metrics.items()})
+    row["wall_s"] = wall_s
+    return row
+
+
 def run_task(ref: ScenarioRef, settings: RunSettings, units: list[tuple[RunPoint, str]]):
-    """One Dask task: run every (point, controller) of ``units`` in order; list of rows."""
+    """One Dask task: every (point, controller) of ``units``; rows in the order of ``units``.
+
+    Compiled backend: one batch call per controller (:func:`run_group`); else one
+    :func:`run_one` per unit.
+    """
     base = load_base(ref)
-    return [run_one(base, point, controller, settings) for point, controller in units]
+    if settings.backend != "compiled":
+        return [run_one(base, point, controller, settings) for point, controller in units]
+    groups: dict[str, list[int]] = {}
+    for k, (_, controller) in enumerate(units):
+        groups.setdefault(controller, []).append(k)
+    rows: list[dict[str, Any] | None] = [None] * len(units)
+    for controller, idx in groups.items():
+        for k, row in zip(
+            idx, run_group(base, [units[k][0] for k in idx], controller, settings), strict=True
+        ):
+            rows[k] = row
+    return rows
