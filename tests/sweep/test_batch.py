@@ -1,0 +1,131 @@
+"""Sweep tasks on the batch kernel: the same rows as the per-run compiled path."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from resilient_dsc.sweep.execute import default_batch_size
+from resilient_dsc.sweep.plan import make_plan
+from resilient_dsc.sweep.run import (
+    METRICS,
+    controller_gains,
+    gain_overrides,
+    run_one,
+    run_scenario,
+    run_task,
+    variation_of,
+)
+from resilient_dsc.sweep.spec import spec_from_dict
+
+pytest.importorskip("numba")
+
+SPEC = {
+    "scenario": "example2",
+    "controllers": ["proposed", "nonadaptive", "domination"],
+    "stable_bound": 0.05,
+    "horizon": 2.0,
+    "output_step": 0.05,
+    "backend": "compiled",
+    "method": "RK45",
+    "rtol": 1e-6,
+    "atol": 1e-9,
+    "grid": {
+        "phi_amplitude": {"values": [0.3, 0.9]},
+        "phi_frequency": {"values": [1.0, 8.0]},
+        "gain.alpha[2]": {"values": [2.0, 3.0]},
+        "gain.L": {"values": [2.5]},
+    },
+    "random": {
+        "samples": 2,
+        "seed": 3,
+        "x0_scale": {"uniform": [0.5, 1.5]},
+        "phi_phase": {"uniform": [0.0, 6.283185307179586]},
+    },
+}
+
+
+def compiled_plan(data):
+    plan = make_plan(spec_from_dict(data))
+    return plan, replace(plan.settings, backend="compiled")
+
+
+def test_batch_rows_equal_the_per_run_compiled_rows():
+    plan, st = compiled_plan(SPEC)
+    units = plan.units  # 16 runs x 3 controllers, interleaved
+    rows = run_task(plan.ref, st, units)
+    assert [(r["run_id"], r["controller"]) for r in rows] == [(p.run_id, c) for p, c in units]
+    statuses = set()
+    for (p, c), row in zip(units, rows, strict=True):
+        one = run_one(plan.base, p, c, st)
+        assert row["status"] == one["status"] and row["message"] == one["message"]
+        statuses.add(row["status"])
+        for m in METRICS:
+            a, b = row[m], one[m]
+            if a is None or b is None:
+                assert a == b, m
+            else:  # the same kernel and tableau: agreement far inside the test tolerances
+                assert a == pytest.approx(b, rel=1e-9, abs=1e-12), (m, p.values, c)
+        assert {k: row[k] for k in row if k not in METRICS and k != "wall_s"} == {
+            k: one[k] for k in one if k not in METRICS and k != "wall_s"
+        }
+        assert row["wall_s"] > 0
+    assert statuses <= {"stable", "unstable"}
+
+
+def test_variation_is_the_scenario_of_the_run():
+    plan, st = compiled_plan(SPEC)
+    from resilient_dsc.sim.batch import apply_variation
+
+    for p in plan.runs[:5]:
+        for c in SPEC["controllers"]:
+            g0 = controller_gains(plan.base, c, gain_overrides(plan.runs[0]), st.domination_L)
+            var = variation_of(plan.base, p, c, st, g0)
+            built = apply_variation(plan.base.with_gains(g0), var)
+            want = run_scenario(plan.base, p, c, st)
+            assert [s.controller for s in built.subsystems] == [
+                s.controller for s in want.subsystems
+            ]
+            assert [s.model.x0 for s in built.subsystems] == [s.model.x0 for s in want.subsystems]
+            for t in (0.0, 0.7, 1.9):
+                a, b = built.plant.phi(t), want.plant.phi(t)
+                assert list(map(list, a)) == list(map(list, b))
+
+
+def test_failures_and_divergence_in_a_batch_are_rows():
+    data = {**SPEC, "max_nfev": 50, "controllers": ["proposed", "domination"]}
+    plan, st = compiled_plan(data)
+    rows = run_task(plan.ref, st, plan.units[:4])
+    assert {r["status"] for r in rows} == {"failed"}
+    one = run_one(plan.base, plan.units[0][0], plan.units[0][1], st)
+    assert rows[0]["message"] == one["message"] and "max_nfev = 50" in rows[0]["message"]
+    assert all(rows[0][m] is None or math.isfinite(rows[0][m]) for m in METRICS)
+    plan, st = compiled_plan({**SPEC, "divergence_bound": 0.5})
+    rows = run_task(plan.ref, st, plan.units[:3])
+    assert {r["status"] for r in rows} == {"diverged"}
+    assert rows[0]["message"] == run_one(plan.base, *plan.units[0], st)["message"]
+
+
+def test_a_batch_call_that_raises_falls_back_to_per_run_rows(monkeypatch):
+    import resilient_dsc.sim.batch as batch
+
+    plan, st = compiled_plan(SPEC)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no batch today")
+
+    monkeypatch.setattr(batch, "simulate_batch", broken)
+    rows = run_task(plan.ref, st, plan.units[:3])
+    for (p, c), row in zip(plan.units[:3], rows, strict=True):
+        one = run_one(plan.base, p, c, st)
+        assert row["status"] == one["status"] and row["ultimate_bound"] == one["ultimate_bound"]
+
+
+def test_batch_sizes_keep_two_workers_busy():
+    assert default_batch_size(1200, 2, "compiled") == 75  # 16 tasks
+    assert default_batch_size(3600, 2, "compiled") == 225
+    assert default_batch_size(10, 2, "compiled") == 10  # one task: nothing to share
+    assert default_batch_size(10**6, 2, "compiled") == 600
+    assert default_batch_size(3600, 2) == 32  # reference backend: as before
