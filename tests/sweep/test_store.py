@@ -70,3 +70,42 @@ def test_duplicates_are_dropped_first_part_wins(tmp_path):
     assert t["ultimate_bound"].to_pylist() == [0.01, 0.01, 0.5]
     assert store.done_keys(t) == set(keys)
     assert store.read_results(tmp_path / "empty", schema) is None
+
+
+def test_a_higher_generation_replaces_rows_atomically_then_old_rows_are_dropped(tmp_path):
+    schema = store.results_schema(["phi_amplitude"])
+    w = store.PartWriter(tmp_path, schema)
+    w.write(rows(["a", "b"], ub=0.01))
+    failed = rows(["c"], ub=None)
+    failed[0]["status"] = "failed"
+    w.write(failed + rows(["d"]))
+    assert store.max_generation(tmp_path) == 0
+    retry = store.PartWriter(tmp_path, schema, generation=1)
+    retry.write(rows(["c"], ub=0.02))
+    assert store.max_generation(tmp_path) == 1
+    # before the old row is dropped (a driver killed here): the new row is read
+    t = store.read_results(tmp_path, schema)
+    assert t["run_id"].to_pylist() == ["a", "b", "d", "c"]
+    assert t["ultimate_bound"].to_pylist() == [0.01, 0.01, 0.01, 0.02]
+    assert t["status"].to_pylist() == ["stable"] * 4
+    assert sum(pq.read_metadata(p).num_rows for p in store.part_files(tmp_path)) == 5
+    assert store.drop_superseded(tmp_path, schema) == 1
+    assert store.drop_superseded(tmp_path, schema) == 0
+    after = store.read_results(tmp_path, schema)
+    assert sorted(after["run_id"].to_pylist()) == ["a", "b", "c", "d"]
+    assert sum(pq.read_metadata(p).num_rows for p in store.part_files(tmp_path)) == 4
+    # the rewritten part kept its metadata and generation; the dataset still reads as a whole
+    assert [store.generation_of(p) for p in store.part_files(tmp_path)] == [0, 0, 1]
+    assert pq.read_table(tmp_path / store.RESULTS).num_rows == 4
+    # a part that loses every row is deleted
+    w2 = store.PartWriter(tmp_path, schema, generation=2)
+    w2.write(rows(["d"], ub=0.03))
+    store.drop_superseded(tmp_path, schema)
+    assert [p.name[5:11] for p in store.part_files(tmp_path)] == ["000001", "000003", "000004"]
+    t = store.read_results(tmp_path, schema)
+    assert dict(zip(t["run_id"].to_pylist(), t["ultimate_bound"].to_pylist(), strict=True)) == {
+        "a": 0.01,
+        "b": 0.01,
+        "c": 0.02,
+        "d": 0.03,
+    }
