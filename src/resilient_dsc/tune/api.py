@@ -176,7 +176,7 @@ def tune(
     return TuneResult(
         out=out,
         spec=spec,
-        params=report.get("chosen", {}).get("params"),
+        params=(report.get("chosen") or {}).get("params"),
         gains=report.pop("_gains", None),
         trials=report["trials"]["counted"],
         feasible=report["trials"]["feasible"],

@@ -22,9 +22,11 @@ def pareto_figure(spec: TuneSpec, complete: list, best: list, chosen, report: di
     """Worst peak |u| (effort) vs worst IAE of x_{i,1} (performance) on the training set."""
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = fig.add_subplot()
-    feas = [(t, _xy(t.user_attrs)) for t in complete if st.feasible(t)]
+    feas = [(t, _xy(t.user_attrs.get("summary", {}))) for t in complete if st.feasible(t)]
     feas = [(t, p) for t, p in feas if p is not None]
-    infeas = [p for t in complete if not st.feasible(t) and (p := _xy(t.user_attrs))]
+    infeas = [
+        p for t in complete if not st.feasible(t) and (p := _xy(t.user_attrs.get("summary", {})))
+    ]
     if infeas:
         a = np.array(infeas)
         ax.scatter(a[:, 0], a[:, 1], s=12, marker="x", color="0.7", label="infeasible trials")
@@ -42,7 +44,7 @@ def pareto_figure(spec: TuneSpec, complete: list, best: list, chosen, report: di
             lw=1.2,
             label="non-dominated (effort vs IAE)",
         )
-    if chosen is not None and (p := _xy(chosen.user_attrs)):
+    if chosen is not None and (p := _xy(chosen.user_attrs.get("summary", {}))):
         ax.scatter(
             [p[0]],
             [p[1]],
@@ -129,7 +131,7 @@ def trajectories_figure(scenario, own, tuned, var: dict, draw: dict, setup) -> F
     res = {}
     for label, gains in (("own", own), ("tuned", tuned)):
         sc = apply_variation(scenario.with_gains(gains), var)
-        res[label] = simulate(sc, backend="compiled", horizon=setup.horizon, **solver)
+        res[label] = simulate(sc, horizon=setup.horizon, **solver)  # the reference path
     fig = Figure(figsize=(7.2, 6.0), layout="constrained")
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     colours = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]

@@ -88,13 +88,7 @@ def write_outputs(
             "trial": chosen.number,
             "params": dict(chosen.params),
             "objective": chosen.user_attrs["objective"],
-            "training": _clean(
-                {
-                    k: v
-                    for k, v in chosen.user_attrs.items()
-                    if k not in ("objective", "constraints")
-                }
-            ),
+            "training": _clean(chosen.user_attrs.get("summary", {})),
         }
     gains = gains_of(spec, base, chosen.params) if chosen is not None else None
     report["_gains"] = gains
@@ -111,7 +105,9 @@ def write_outputs(
             cands["tuned"] = gains
         cands["own"] = base
         sugg_note = None
-        if spec.controller in ("proposed", "nonadaptive"):
+        if not spec.validation_suggest:
+            sugg_note = "not run (validation.suggest = false)"
+        elif spec.controller in ("proposed", "nonadaptive"):
             say("tune: check --suggest gains ...")
             umax = _nominal_u(vsetup, base, client)
             sugg, sugg_note = suggested_gains(scenario, base, umax)

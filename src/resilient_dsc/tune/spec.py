@@ -132,6 +132,7 @@ class TuneSpec:
     max_abs_u: float | None
     validation_samples: int
     validation_seed: int
+    validation_suggest: bool = True  #: also validate the gains of ``check --suggest``
     sampler: str = "tpe"
     batch: int = 8  #: trials asked together, evaluated in parallel, told in order
     solver: Solver = Solver()
@@ -151,7 +152,13 @@ class TuneSpec:
     def fingerprint(self) -> str:
         """What must match to resume a study: everything but ``trials`` and validation."""
         data = asdict(self)
-        for key in ("trials", "validation_samples", "validation_seed", "validation_solver"):
+        for key in (
+            "trials",
+            "validation_samples",
+            "validation_seed",
+            "validation_suggest",
+            "validation_solver",
+        ):
             data.pop(key)
         data.pop("source")
         text = json.dumps(data, sort_keys=True, default=str)
@@ -226,7 +233,9 @@ def tune_spec_from_dict(
     axes, samples, training_seed = _uncertainty(data.get("uncertainty"), seed, source, fail)
     minimize, pareto, risk, alpha = _objective(data.get("objective"), fail)
     stable_bound, max_abs_u = _constraints(data.get("constraints"), fail)
-    v_samples, v_seed, v_solver = _validation(data.get("validation", {}), training_seed, fail)
+    v_samples, v_seed, v_suggest, v_solver = _validation(
+        data.get("validation", {}), training_seed, fail
+    )
     if sampler == "cmaes" and pareto:
         fail("sampler", "cmaes is single-objective; use nsga2 or tpe for a Pareto front")
     if sampler == "cmaes" and len(free) * (3 if per_subsystem else 1) < 2:
@@ -251,6 +260,7 @@ def tune_spec_from_dict(
         max_abs_u=max_abs_u,
         validation_samples=v_samples,
         validation_seed=v_seed,
+        validation_suggest=v_suggest,
         sampler=sampler,
         batch=batch,
         solver=solver,
@@ -413,12 +423,13 @@ def _constraints(value, fail):
 def _validation(value, training_seed: int, fail):
     if not isinstance(value, Mapping):
         fail("validation", "must be a table with samples and seed")
-    extra = sorted(set(value) - {"samples", "seed", "method", "rtol", "atol", "max_nfev"})
+    known = ("samples", "seed", "suggest", "method", "rtol", "atol", "max_nfev")
+    extra = sorted(set(value) - set(known))
     if extra:
-        fail(
-            f"validation.{extra[0]}",
-            "unknown key (known: samples, seed, method, rtol, atol, max_nfev)",
-        )
+        fail(f"validation.{extra[0]}", f"unknown key (known: {', '.join(known)})")
+    suggest = value.get("suggest", True)
+    if not isinstance(suggest, bool):
+        fail("validation.suggest", f"must be true or false, got {suggest!r}")
     samples = _count(value.get("samples", 200), "validation.samples", fail, lo=1, hi=MAX_SAMPLES)
     seed = _count(value.get("seed", training_seed + 1000), "validation.seed", fail, lo=0)
     if seed == training_seed:
@@ -426,7 +437,7 @@ def _validation(value, training_seed: int, fail):
             "validation.seed",
             f"must differ from the training seed {training_seed}: the validation set is held out",
         )
-    return samples, seed, _solver(value, "validation.", fail)
+    return samples, seed, suggest, _solver(value, "validation.", fail)
 
 
 def _solver(table: Mapping, prefix: str, fail) -> Solver:

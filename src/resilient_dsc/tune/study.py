@@ -220,8 +220,7 @@ def optimise(
                 frozen = study.tell(t, state=TrialState.FAIL)
             else:
                 values, cons, attrs = res
-                for key, v in attrs.items():
-                    t.set_user_attr(key, v)
+                t.set_user_attr("summary", attrs)  # one journal record, not one per metric
                 t.set_user_attr("objective", values)
                 t.set_user_attr("constraints", cons)
                 for name, c in zip(CONSTRAINT_NAMES, cons, strict=False):

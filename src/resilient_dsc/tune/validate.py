@@ -42,7 +42,7 @@ def suggested_gains(scenario: Scenario, own: list, u_max: list[float]) -> tuple[
     if not all(isinstance(g, ProposedGains) for g in own):
         return None, "check --suggest concerns the proposed controller only"
     try:
-        report = check(scenario.with_gains(own), u_max=u_max, samples=1024)
+        report = check(scenario.with_gains(own), u_max=u_max, samples=1024, starts=4)
         sugg = suggest_gains(scenario.with_gains(own), report)
     except InputError as exc:
         return None, f"check --suggest refused: {exc}"
