@@ -3,9 +3,8 @@
 Every target is fuzzed twice: a short default profile (``FAST``, derandomized so ``make test``
 is reproducible) and a long one behind ``@pytest.mark.slow`` (``SLOW``, random seed each run).
 Each example runs under :func:`bounded`: a CPU-time timer (``ITIMER_VIRTUAL``, so a loaded
-machine does not trip it) raising :class:`Hang`, a ``BaseException`` the code under test
-cannot swallow. :data:`COUNTS` records how each example ended (printed at the end of the run
-by ``conftest.py``).
+machine does not trip it) raising :class:`Hang`. :data:`COUNTS` records how each example
+ended (printed at the end of the run by ``conftest.py``).
 """
 
 from __future__ import annotations
@@ -54,8 +53,10 @@ def event(text: str) -> None:
         pass
 
 
-class Hang(BaseException):
-    """An example used more than :data:`GUARD_S` CPU seconds."""
+class Hang(Exception):
+    """An example used more than :data:`GUARD_S` CPU seconds (an ``Exception``, so that
+    Hypothesis shrinks and prints the example; the code under test never catches it: the
+    loaders catch only named exception types)."""
 
 
 @contextmanager

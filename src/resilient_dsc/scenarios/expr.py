@@ -72,7 +72,8 @@ Expr = Num | Var | Unary | Binary | Call
 
 
 def _sign(v: float) -> float:
-    return (v > 0) - (v < 0)
+    # not (v > 0) - (v < 0): NumPy refuses to subtract its booleans (t is a NumPy float)
+    return 1.0 if v > 0 else -1.0 if v < 0 else 0.0
 
 
 def _pow(a: float, b: float) -> float:

@@ -303,6 +303,7 @@ def _subsystem(i: int, s: Mapping, orders, constants, fail) -> SubsystemSpec:
     phi, phi_text = _expression(
         s["sensitivity"], pre + "sensitivity", frozenset({"t"}), constants, _phi_hint, fail
     )
+    _phi_at_start(phi, pre + "sensitivity", fail)
     psi_raw = s.get("psi")
     if psi_raw is None:
         fail(pre + "psi", f"missing: a list of {n} expressions psi_{{{i},1..{n}}}")
@@ -320,6 +321,19 @@ def _subsystem(i: int, s: Mapping, orders, constants, fail) -> SubsystemSpec:
     model = SubsystemModel(x0=x0, psi=tuple(psi), sensitivity=phi)
     gains = _controller(s.get("controller"), pre + "controller", n, constants, fail)
     return SubsystemSpec(model, gains, tuple(psi_text), phi_text)
+
+
+def _phi_at_start(phi: Expr, fld: str, fail) -> None:
+    """phi_i(0) must be a finite number: the observer starts from y_i(0) = phi_i(0) x_i,1(0)
+    (a math error later in the run ends it as ``nonfinite``, naming the signal)."""
+    from .expr import evaluate
+
+    try:
+        v = evaluate(phi, {"t": 0.0})
+    except (ArithmeticError, ValueError) as exc:
+        fail(fld, f"phi_i(0) cannot be evaluated: {exc}")
+    if not math.isfinite(v):
+        fail(fld, f"phi_i(0) must be a finite number, got {v}")
 
 
 def _phi_hint(name: str) -> str:

@@ -1,0 +1,184 @@
+"""Fuzz past the loader: scenarios that load, with extreme numbers and expressions, run.
+
+Numbers of valid scenarios are replaced by extreme ones (1e300, 1e-300, huge gains, x(0) far
+out) and expressions by valid but hostile ones (overflowing exp, division by zero, sqrt of a
+negative number, log 0). Whatever loads must run on the reference backend to a
+:class:`SimulationResult` (any status: a failure is a result naming subsystem, signal, time and
+cause) whose summary and CSV can be written — or be refused as an ``InputError``; never another
+exception, never a hang (short horizon, a right-hand-side budget and the CPU guard).
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import traceback
+
+import pytest
+from fuzz._fuzz import COUNTS, FAST, SLOW, bounded, event, scenario_bases
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from resilient_dsc.cli import main as cli
+from resilient_dsc.errors import InputError
+from resilient_dsc.scenarios import scenario_from_dict
+from resilient_dsc.sim import simulate
+from resilient_dsc.sim.gain_rule import GainRuleError
+from resilient_dsc.sim.result import SimulationResult
+
+BASES = scenario_bases()
+EXTREME_NUMBERS = st.one_of(
+    st.sampled_from([1e300, -1e300, 1e-300, 0.0, 1e6, -1e6, 1e-12, 1.0, 2**62, -3]),
+    st.floats(min_value=-1e12, max_value=1e12, allow_nan=False),
+)
+EXTREME_EXPRESSIONS = st.sampled_from(
+    [
+        "exp(exp(1000*t))",
+        "1/(t - t)",
+        "sqrt(-1 - t)",
+        "log(0*t)",
+        "1e300*x1_1*x1_1",
+        "x1_1**1e6",
+        "(-1)**(t + 0.5)",
+        "tan(1e6*t)",
+        "atan2(0*t, 0*t)",
+        "sign(t)*1e-300",
+        "min(x1_1, 1e308)*max(x1_1, -1e308)",
+        "0",
+        "1e-300",
+        "-1",
+    ]
+)
+
+
+def _known_gap(exc: BaseException) -> str | None:
+    """Failures outside this fuzz's files, reported to their owners and pinned by the strict
+    xfail tests below (remove the entry when they pass)."""
+    if isinstance(exc, GainRuleError):
+        return "GainRuleError"
+    files = [f.filename for f in traceback.extract_tb(exc.__traceback__)]
+    if isinstance(exc, ArithmeticError | ValueError) and any(
+        f.endswith(os.path.join("realloop", "loop.py")) for f in files
+    ):
+        return "math error in phi on the sampled path"
+    if isinstance(exc, ValueError) and "initial state `y0` must be finite" in str(exc):
+        return "non-finite controller initial state (SciPy ValueError)"
+    return None
+
+
+@st.composite
+def extreme_scenarios(draw):
+    tree = copy.deepcopy(draw(st.sampled_from(BASES)))
+    subs = tree["subsystems"]
+    for _ in range(draw(st.integers(min_value=1, max_value=4))):
+        s = subs[draw(st.integers(min_value=0, max_value=len(subs) - 1))]
+        what = draw(st.sampled_from(["x0", "psi", "sensitivity", "gain"]))
+        if what == "x0":
+            s["x0"][draw(st.integers(0, len(s["x0"]) - 1))] = draw(EXTREME_NUMBERS)
+        elif what == "psi":
+            s["psi"][draw(st.integers(0, len(s["psi"]) - 1))] = draw(EXTREME_EXPRESSIONS)
+        elif what == "sensitivity":
+            s["sensitivity"] = draw(EXTREME_EXPRESSIONS)
+        else:
+            ctrl = s["controller"]
+            key = draw(st.sampled_from(sorted(k for k in ctrl if k != "type")))
+            if isinstance(ctrl[key], list):
+                ctrl[key] = [draw(EXTREME_NUMBERS) for _ in ctrl[key]]
+            else:
+                ctrl[key] = draw(EXTREME_NUMBERS)
+    return tree
+
+
+def check_run(tree, folder) -> None:
+    try:
+        with bounded():
+            scenario = scenario_from_dict(tree, source="x.toml")
+            result = simulate(
+                scenario, horizon=0.05, output_step=0.01, rtol=1e-6, atol=1e-8, max_nfev=2_000
+            )
+            assert isinstance(result, SimulationResult)
+            result.summary()
+            result.to_csv(folder / "trajectory.csv")
+            result.write_summary(folder / "summary.json")
+    except InputError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith("x.toml: "), str(exc)
+        COUNTS[("simulate(extreme scenario)", "InputError")] += 1
+        event("InputError")
+        return
+    except (GainRuleError, ArithmeticError, ValueError) as exc:
+        gap = _known_gap(exc)
+        if gap is None:
+            raise
+        COUNTS[("simulate(extreme scenario)", f"known gap: {gap}")] += 1
+        event(f"known gap: {gap}")
+        return
+    outcome = "finished" if result.status == "ok" else f"run {result.status}"
+    if result.status != "ok":
+        assert result.message and "\n" not in result.message, result.message
+    COUNTS[("simulate(extreme scenario)", outcome)] += 1
+    event(outcome)
+
+
+@settings(FAST, max_examples=60)
+@given(extreme_scenarios())
+def test_extreme_scenarios_run_or_are_refused(tmp_path_factory, tree):
+    check_run(tree, tmp_path_factory.mktemp("r"))
+
+
+@pytest.mark.slow
+@settings(SLOW, max_examples=1000)
+@given(extreme_scenarios())
+def test_extreme_scenarios_slow(tmp_path_factory, tree):
+    check_run(tree, tmp_path_factory.mktemp("r"))
+
+
+# ----------------------------------------------------------------------------- known gaps
+CHAIN = """
+horizon = 0.5
+[[subsystems]]
+x0 = [{x0}, 0.0]
+sensitivity = "{phi}"
+psi = ["0", "0"]
+[subsystems.controller]
+{controller}
+"""
+DOMINATION = 'type = "domination"'
+PROPOSED = """type = "proposed"
+D = 2.0
+b = [2.0, 1.0]
+alpha = [{alpha}, 1.5]
+kappa = 0.01
+delta = 1.0
+rho = 50.0
+sigma = 1e-5
+k = [0.0, 0.5]"""
+
+
+def _run(tmp_path, text: str, *flags: str) -> int:
+    path = tmp_path / "chain.toml"
+    path.write_text(text)
+    return cli(["run", str(path), "--out", str(tmp_path / "out"), "--no-plots", *flags])
+
+
+@pytest.mark.xfail(strict=True, raises=GainRuleError, reason="sim/gain_rule.py: reported")
+def test_gap_gain_rule_failure_is_not_an_input_error(tmp_path, capsys):
+    """No L on the rule's grid stabilises x(0) = 1e300: ``run`` should say so in one line."""
+    assert _run(tmp_path, CHAIN.format(x0="1e300", phi="1", controller=DOMINATION)) in (2, 3)
+
+
+@pytest.mark.xfail(strict=True, raises=OverflowError, reason="realloop/loop.py: reported")
+def test_gap_phi_overflow_on_the_sampled_path(tmp_path, capsys):
+    """phi overflowing mid-run: a continuous run ends 'nonfinite' (exit 3), a sampled one
+    raises OverflowError."""
+    text = CHAIN.format(x0="0.5", phi="exp(exp(1000*t))", controller=DOMINATION + "\nL = 2.0")
+    assert _run(tmp_path, text) == 3
+    assert _run(tmp_path, text, "--sample-period", "0.01") == 3
+
+
+def test_gap_nonfinite_initial_state(tmp_path, capsys):
+    """A controller state that overflows at t = 0 (alpha_1 = 1e300, x(0) = 1e10): one line,
+    exit 2 — but SciPy's message names no field (reported: sim/reference.py)."""
+    text = CHAIN.format(x0="1e10", phi="1", controller=PROPOSED.format(alpha="1e300"))
+    assert _run(tmp_path, text) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("All components of the initial state `y0` must be finite."), err
