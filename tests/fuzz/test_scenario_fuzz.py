@@ -13,6 +13,7 @@ import pytest
 import tomlkit
 from fuzz._fuzz import (
     FAST,
+    FAST_EXAMPLES,
     SLOW,
     check_outcome,
     mutated,
@@ -20,7 +21,7 @@ from fuzz._fuzz import (
     scenario_bases,
     shipped_bytes,
 )
-from hypothesis import assume, given
+from hypothesis import assume, given, settings
 
 from resilient_dsc.scenarios import Scenario, load_scenario, scenario_from_dict
 
@@ -75,7 +76,7 @@ def test_scenario_tree(tree):
     check_tree(tree)
 
 
-@FAST
+@settings(FAST, max_examples=FAST_EXAMPLES // 2)  # tomlkit's writer is the slow part
 @given(mutated(BASES, max_mutations=2))
 def test_scenario_tree_file(tmp_path_factory, tree):
     check_file(tmp_path_factory.mktemp("f"), _dump(tree))
