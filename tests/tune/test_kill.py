@@ -4,7 +4,6 @@ command, and nothing finished is lost or repeated (the same trials as an uninter
 from __future__ import annotations
 
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -30,19 +29,6 @@ def _trials(out: Path):
     except (KeyError, ValueError, OSError):  # not created yet / a record being written
         return []
     return s.get_trials(deepcopy=False)
-
-
-def _journal_counts(out: Path) -> tuple[int, int]:
-    """(complete, running) from the journal's records (cheap enough to poll)."""
-    try:
-        text = (out / st.JOURNAL).read_text()
-    except OSError:
-        return 0, 0
-    started = len(re.findall(r'"op_code":4,[^\n]*"state":0,', text))
-    started += len(re.findall(r'"op_code":6,[^\n]*"state":0,', text))
-    complete = len(re.findall(r'"op_code":6,[^\n]*"state":1,', text))
-    failed = len(re.findall(r'"op_code":6,[^\n]*"state":3,', text))
-    return complete, started - complete - failed
 
 
 def _complete(trials):
@@ -71,12 +57,14 @@ def test_sigkill_mid_study_then_the_same_command_resumes(tmp_path):
     try:
         deadline = time.monotonic() + 600  # the workers may first compile the kernel
         while time.monotonic() < deadline and proc.poll() is None:
-            done, running = _journal_counts(out)
+            trials = _trials(out)
+            done = len(_complete(trials))
+            running = sum(t.state == TrialState.RUNNING for t in trials)
             if done >= 4 and running:
                 os.killpg(proc.pid, signal.SIGKILL)
                 killed_with_running = (done, running)
                 break
-            time.sleep(0.02)
+            time.sleep(0.05)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
