@@ -8,6 +8,7 @@ written back to a file with tomlkit, and random or byte-edited file contents.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 import tomlkit
@@ -100,3 +101,28 @@ def test_scenario_tree_slow(tree):
 @given(mutated_bytes(BYTES))
 def test_scenario_bytes_slow(tmp_path_factory, data):
     check_file(tmp_path_factory.mktemp("b"), data)
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "",
+        " ",
+        "example3",
+        "ring:",
+        "ring:-1",
+        "ring:1",
+        "ring:1e3",
+        "ring:" + "9" * 5000,
+        "ring:99999999999",
+        "ring:\x00",
+        "nonexistent.toml",
+        "/",
+        ".",
+        "a\nb.toml",
+    ],
+)
+def test_scenario_names(name):
+    """A scenario argument (shipped name, ``ring:N``, path) that is not a scenario."""
+    source = name if name.startswith("ring:") or name == "example3" else str(Path(name))
+    check_outcome("load_scenario(name)", lambda: load_scenario(name), source, Scenario)

@@ -14,6 +14,9 @@ SHIPPED: dict[str, str] = {
 }
 
 
+MAX_RING = 1_000_000  #: largest N of ``ring:N`` on the command line
+
+
 def shipped_path(name: str) -> Path:
     """Path of a shipped scenario file."""
     return Path(str(resources.files("resilient_dsc.scenarios") / "data" / SHIPPED[name]))
@@ -52,6 +55,8 @@ def _ring(key: str) -> Scenario:
         ) from None
     if N < 2:
         raise ScenarioError(key, "scenario", f"ring:N needs N >= 2, got {N}")
+    if N > MAX_RING:  # a typo, not a study: building it would exhaust memory
+        raise ScenarioError(key, "scenario", f"ring:N supports N <= {MAX_RING}, got {N}")
     from .ring import pendulum_ring
 
     return pendulum_ring(N)
