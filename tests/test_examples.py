@@ -14,7 +14,7 @@ EXAMPLES = Path(__file__).parents[1] / "examples"
 def test_user_scenario_loads_and_stabilises_under_the_proposed_law():
     s = load_scenario(EXAMPLES / "coupled_oscillators.toml")
     assert s.orders == (2, 3)
-    r = simulate(s, horizon=8.0)
+    r = simulate(s, backend="reference", horizon=8.0)
     assert r.ok and max(row["ultimate_bound"] for row in r.summary()) < 0.02
 
 

@@ -126,7 +126,7 @@ def test_default_box_from_simulation(capsys):
     code, out, err = _run(capsys, "example2", "--json", "--samples", "64", "--starts", "1")
     assert code == 0 and "simulating" in err
     d = json.loads(out)
-    r = simulate(load_scenario("example2"))
+    r = simulate(load_scenario("example2"), backend="reference")
     for i in (1, 2, 3):
         umax = float(abs(r[f"u{i}"]).max())
         assert d["a2_box"][f"u{i}"] == pytest.approx([-umax, umax])

@@ -59,7 +59,9 @@ def test_systems_have_named_signals():
 def test_input_output_response_agrees_with_simulate_on_example2():
     T = 3.0
     sys, resp = _response("example2", T)  # python-control at rtol 1e-10 ...
-    ref = simulate("example2", horizon=T)  # ... our reference path at its own defaults
+    ref = simulate(
+        "example2", backend="reference", horizon=T
+    )  # ... our reference path at its own defaults
     assert resp.states.shape == (18, ref.t.size)
     for k, label in enumerate(sys.state_labels):
         name = label.split("_", 1)[1]
@@ -74,7 +76,7 @@ def test_saturation_and_faults_are_exported_too():
         sub1={"fault": {"type": "ramp", "time": 0.2, "rate": 0.5, "floor": 0.6}},
     )
     sys, resp = _response(sc, 1.0)
-    ref = simulate(sc, horizon=1.0)
+    ref = simulate(sc, backend="reference", horizon=1.0)
     u_cmd = resp.outputs[3]  # the controller's output; the plant applies sat(u) (docstring)
     assert np.abs(u_cmd).max() > 5.0
     np.testing.assert_allclose(u_cmd, ref["ucmd1"], atol=1e-6, rtol=0)

@@ -76,7 +76,7 @@ def test_base_bounds_of_example2():
 
 def test_fault_from_the_scenario_scales_phi_in_both_loops():
     sc = scenario_with(sub2={"fault": {"type": "step", "time": 0.5, "value": 0.3}})
-    ideal = simulate("example2", horizon=1.0)
+    ideal = simulate("example2", backend="reference", horizon=1.0)
     for kw in ({}, {"sample_period": 0.005}):
         r = simulate(sc, horizon=1.0, **kw)
         assert r.ok and "fault2 = step" in r.info["realloop"]

@@ -108,7 +108,7 @@ def test_u_is_piecewise_constant_between_samples():
 def test_sampled_data_converges_to_continuous_with_order_one():
     """ZOH: error in x at t = 1 s falls like Ts^p with p ~ 1 (fitted over Ts = 4..0.5 ms)."""
     T = 1.0
-    ref = simulate("example2", horizon=T)
+    ref = simulate("example2", backend="reference", horizon=T)
     names = [f"x{i}_{j}" for i in (1, 2, 3) for j in (1, 2)]
     periods = [0.004, 0.002, 0.001, 0.0005]
     errs = []

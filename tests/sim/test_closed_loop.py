@@ -122,7 +122,7 @@ def test_example2_against_independent_closed_loop():
         atol=1e-13,
         t_eval=t_eval,
     )
-    res = simulate("example2", horizon=10.0, output_step=0.1)
+    res = simulate("example2", backend="reference", horizon=10.0, output_step=0.1)
     names = loop.state_names()
     for k, name in enumerate(names):
         np.testing.assert_allclose(res[name], ref.y[k], atol=2e-8, rtol=1e-7, err_msg=name)

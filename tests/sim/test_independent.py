@@ -85,7 +85,7 @@ def plain_loop(scenario):
 def test_orders_4_5_2_against_plain_loop():
     s = load_scenario(SCENARIO)
     rhs, X0 = plain_loop(s)
-    res = simulate(s, horizon=HORIZON)
+    res = simulate(s, backend="reference", horizon=HORIZON)
     t_eval = res.t
     ref = solve_ivp(rhs, (0, HORIZON), X0, method="DOP853", rtol=1e-11, atol=1e-13, t_eval=t_eval)
     assert ref.success

@@ -17,8 +17,8 @@ DATA = __import__("pathlib").Path(__file__).parents[1] / "data"
 
 def test_tolerance_halving_moves_example2_by_less_than_1e_7():
     """Defaults (DOP853, rtol 1e-11, atol 1e-13) are converged: halving both moves < 1e-7."""
-    a = simulate("example2")
-    b = simulate("example2", rtol=0.5e-11, atol=0.5e-13)
+    a = simulate("example2", backend="reference")
+    b = simulate("example2", backend="reference", rtol=0.5e-11, atol=0.5e-13)
     assert a.stats["rtol"] == 1e-11 and a.stats["method"] == "DOP853"
     worst = max(np.abs(a[n] - b[n]).max() for n in a.names)
     assert worst < 1e-7
@@ -26,30 +26,30 @@ def test_tolerance_halving_moves_example2_by_less_than_1e_7():
 
 def test_looser_tolerances_do_move_the_result():
     """The halving test above can fail: a coarse run differs measurably."""
-    a = simulate("example2", horizon=5.0)
-    b = simulate("example2", horizon=5.0, rtol=1e-4, atol=1e-6)
+    a = simulate("example2", backend="reference", horizon=5.0)
+    b = simulate("example2", backend="reference", horizon=5.0, rtol=1e-4, atol=1e-6)
     assert max(np.abs(a[n] - b[n]).max() for n in a.names) > 1e-7
 
 
 def test_empirical_order_of_the_integrator():
     """Errors fall with tolerance: the reference path is a convergent method (DOP853)."""
-    ref = simulate("example2", horizon=3.0, rtol=1e-12, atol=1e-14)
+    ref = simulate("example2", backend="reference", horizon=3.0, rtol=1e-12, atol=1e-14)
     errs = []
     for rtol in (1e-5, 1e-7, 1e-9):
-        r = simulate("example2", horizon=3.0, rtol=rtol, atol=rtol * 1e-2)
+        r = simulate("example2", backend="reference", horizon=3.0, rtol=rtol, atol=rtol * 1e-2)
         errs.append(max(np.abs(r[n] - ref[n]).max() for n in ("x1_1", "x2_1", "x3_1")))
     assert errs[0] > errs[1] > errs[2]
 
 
 def test_solver_statistics_are_kept():
-    r = simulate("example2", horizon=2.0)
+    r = simulate("example2", backend="reference", horizon=2.0)
     for key in ("method", "rtol", "atol", "nfev", "steps", "status", "wall_s"):
         assert key in r.stats
     assert r.stats["nfev"] > r.stats["steps"] > 10
 
 
 def test_divergence_names_subsystem_signal_time_and_keeps_partial_trajectory():
-    r = simulate(DATA / "diverging.toml")
+    r = simulate(DATA / "diverging.toml", backend="reference")
     assert r.status == "diverged" and not r.ok
     assert r.failure["subsystem"] == 1
     assert r.failure["signal"].endswith("1_1") or r.failure["signal"].startswith("x1_")
@@ -73,12 +73,12 @@ def test_cli_divergence_exit_code_message_and_partial_csv(tmp_path, capsys):
 
 
 def test_max_nfev_budget_ends_the_run_as_failed():
-    r = simulate("example2", max_nfev=500)
+    r = simulate("example2", backend="reference", max_nfev=500)
     assert r.status == "failed" and "max_nfev" in r.message
 
 
 def test_csv_column_order(tmp_path):
-    r = simulate(DATA / "smooth_n45.toml", horizon=0.2, output_step=0.01)
+    r = simulate(DATA / "smooth_n45.toml", backend="reference", horizon=0.2, output_step=0.01)
     path = r.to_csv(tmp_path / "t.csv")
     header = next(csv.reader(path.open()))
     orders = (4, 5, 2)
@@ -95,7 +95,7 @@ def test_csv_column_order(tmp_path):
 
 
 def test_summary_metrics_by_hand():
-    r = simulate("example2")
+    r = simulate("example2", backend="reference")
     s = r.summary()
     x = np.abs(r["x2_1"])
     tail = r.t >= 15.0
@@ -117,20 +117,20 @@ def test_output_grid_includes_the_horizon():
 
 def test_bad_run_settings_are_refused():
     with pytest.raises(ValueError, match="horizon"):
-        simulate("example2", horizon=0.0)
+        simulate("example2", backend="reference", horizon=0.0)
     with pytest.raises(ValueError, match="output_step"):
-        simulate("example2", output_step=30.0)
+        simulate("example2", backend="reference", output_step=30.0)
     with pytest.raises(ValueError, match="method"):
-        simulate("example2", method="Euler")
+        simulate("example2", backend="reference", method="Euler")
 
 
 def test_scenario_solver_table_sets_defaults():
     s = load_scenario("example1")
     assert dict(s.solver) == {"method": "DOP853", "rtol": 1e-8, "atol": 1e-10}
     # (Example 1's first 10 ms alone cost ~3e5 RHS calls: |u_1| ~ 500 inside sin(t + u_1^2))
-    r = simulate(s, horizon=1e-4, output_step=1e-4)
+    r = simulate(s, backend="reference", horizon=1e-4, output_step=1e-4)
     assert r.stats["rtol"] == 1e-8 and r.stats["atol"] == 1e-10
-    r = simulate(s, horizon=1e-4, output_step=1e-4, rtol=1e-9)
+    r = simulate(s, backend="reference", horizon=1e-4, output_step=1e-4, rtol=1e-9)
     assert r.stats["rtol"] == 1e-9 and r.stats["atol"] == 1e-10
 
 
@@ -141,7 +141,7 @@ def test_math_error_in_psi_names_the_signal(tmp_path):
         'name = "nan"\nhorizon = 1.0\n[[subsystems]]\nx0 = [0.0, 0.0]\nsensitivity = "1"\n'
         'psi = ["0", "log(x1_1)"]\n[subsystems.controller]\ntype = "domination"\nL = 2.0\n'
     )
-    r = simulate(path)
+    r = simulate(path, backend="reference")
     assert r.status == "nonfinite"
     assert r.failure["subsystem"] == 1 and r.failure["signal"] == "x1_2"
     assert "math domain error" in r.message and r.t.size == 1

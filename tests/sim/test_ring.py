@@ -87,7 +87,7 @@ def test_ring_registry_and_errors():
 
 def test_compiled_ring_agrees_with_reference():
     sc = pendulum_ring(5, seed=3)
-    ref = simulate(sc, horizon=2.0)
+    ref = simulate(sc, backend="reference", horizon=2.0)
     fast = simulate(sc, horizon=2.0, backend="compiled")
     assert ref.ok and fast.ok
     assert max(float(np.max(np.abs(fast[n] - ref[n]))) for n in ref.names) < 1e-6

@@ -217,6 +217,8 @@ def main(args: argparse.Namespace) -> int:
         raise  # already names the file
     except ValueError as exc:
         raise InputError(f"{scenario.source}: {exc}") from None
+    if result.stats.get("note"):  # the automatic choice fell back to the reference path
+        _note(result.stats["note"])
     if pick_worst:
         w = worst_subsystem(result)
         first = range(1, min(scenario.N, FIRST_SUBSYSTEMS) + 1)

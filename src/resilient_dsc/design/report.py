@@ -187,7 +187,7 @@ def simulated_u_max(scenario: Scenario) -> tuple[list[float], str]:
     """max |u_i| of one reference simulation of the scenario as given, and a description."""
     from ..sim import simulate
 
-    result = simulate(scenario)
+    result = simulate(scenario, backend="reference")
     out = []
     for i in range(1, scenario.N + 1):
         u = np.asarray(result[f"u{i}"], dtype=float)

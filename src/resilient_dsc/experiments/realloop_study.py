@@ -302,7 +302,7 @@ def _plot_saturated_run(path: Path, example: str = "example1", u_max: float = 50
     from ..sim import simulate
 
     runs = [
-        ("continuous, no limit", simulate(example, horizon=6.0)),
+        ("continuous, no limit", simulate(example, backend="reference", horizon=6.0)),
         (
             f"Ts = {UMAX_SAMPLE_PERIOD * 1e3:g} ms, no limit",
             simulate(example, horizon=6.0, sample_period=UMAX_SAMPLE_PERIOD),

@@ -35,7 +35,7 @@ def reproduce(
             if progress:
                 progress(f"[{k}/{total}] {example} {controller} ...")
             start = time.perf_counter()
-            r = simulate(example, controller=controller)
+            r = simulate(example, backend="reference", controller=controller)
             runs[example][controller] = r
             r.to_csv(out / f"{example}_{controller}.csv")
             if progress:

@@ -321,6 +321,7 @@ def _compiled(scenario, variations, controller, workers, given, progress) -> lis
     x0s = np.empty((R, scenario.plant.n_states))
     CPs = np.empty((R, prep.layout.cp_size))
     PHs = np.empty((R, N, 4))
+    from ._fast.rosenbrock import driver_entry
     from ._fast.system import gain_array
 
     for k, var in enumerate(variations):
@@ -347,7 +348,7 @@ def _compiled(scenario, variations, controller, workers, given, progress) -> lis
     try:
         for a in range(0, R, CHUNK):
             b = min(R, a + CHUNK)
-            m, inf = mod.run_batch(
+            m, inf = driver_entry(mod, opts.method, "run_batch")(  # method dispatch
                 S, x0s[a:b], CPs[a:b], PHs[a:b], grid, *args, SETTLING_THRESHOLD, ULTIMATE_WINDOW
             )
             metrics[a:b], info[a:b] = m, inf

@@ -65,6 +65,7 @@ def choose_domination_L(scenario, grid: tuple[float, ...] = L_GRID) -> float:
         ]
         result = simulate(
             nominal.with_gains(gains),
+            backend="reference",  # the rule's L as measured on the SciPy path
             rtol=RULE_RTOL,
             atol=RULE_ATOL,
             divergence_bound=RULE_BOUND,

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import integrate
 
+from ..errors import InputError
+
 #: method name -> scipy OdeSolver class (as in solve_ivp's METHODS)
 METHODS = {
     "RK23": integrate.RK23,
@@ -25,6 +27,9 @@ METHODS = {
     "BDF": integrate.BDF,
     "LSODA": integrate.LSODA,
 }
+
+#: methods only the compiled backend runs (the Rosenbrock-W integrator of sim/_fast)
+COMPILED_ONLY_METHODS = ("ROS34PW2",)
 
 
 @dataclass(frozen=True)
@@ -43,8 +48,9 @@ class ReferenceOptions:
     max_nfev: int | None = None  #: budget of right-hand-side calls (None: unlimited)
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise ValueError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        known = (*METHODS, *COMPILED_ONLY_METHODS)
+        if self.method not in known:
+            raise ValueError(f"method must be one of {', '.join(known)}, got {self.method!r}")
         if not (self.rtol > 0 and self.atol > 0):
             raise ValueError(f"rtol and atol must be > 0, got {self.rtol}, {self.atol}")
         if not self.max_step > 0:
@@ -90,6 +96,11 @@ def integrate_reference(
     ``locate(t, X)``, if given, names the state entry whose derivative failed;
     ``progress(t, t_end, nfev)``, if given, is called after every accepted step.
     """
+    if opts.method not in METHODS:
+        raise InputError(
+            f"method: {opts.method} runs on the compiled backend only; the reference path runs "
+            f"{', '.join(METHODS)}"
+        )
     nfev = 0
 
     def fun(t, X):

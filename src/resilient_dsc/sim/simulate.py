@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
+import importlib.util
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -12,7 +13,12 @@ from ..control import DominationGains, Gains, ProposedGains, make_controller
 from ..errors import InputError
 from ..scenarios import Scenario, load_scenario
 from .closed_loop import ClosedLoop
-from .reference import RawTrajectory, ReferenceOptions, integrate_reference
+from .reference import (
+    COMPILED_ONLY_METHODS,
+    RawTrajectory,
+    ReferenceOptions,
+    integrate_reference,
+)
 from .result import STATUS_MESSAGES, SimulationResult
 
 BACKENDS = ("reference", "compiled")
@@ -60,7 +66,7 @@ def simulate(
     controller: str | None = None,
     horizon: float | None = None,
     output_step: float | None = None,
-    backend: str = "reference",
+    backend: str | None = None,
     method: str | None = None,
     rtol: float | None = None,
     atol: float | None = None,
@@ -84,13 +90,19 @@ def simulate(
         Override every subsystem's controller type.
     horizon, output_step : float, optional
         Override the scenario's horizon T and output grid step (s).
-    backend : {"reference", "compiled"}
-        ``"reference"``: SciPy method classes (see :mod:`resilient_dsc.sim.reference`);
-        ``"compiled"``: the same loop and laws compiled with Numba, integrated by a Numba port
-        of SciPy's RK23/RK45/DOP853 (see :mod:`resilient_dsc.sim.compiled`).
+    backend : {"reference", "compiled"}, optional
+        ``"reference"``: SciPy method classes (see :mod:`resilient_dsc.sim.reference`), the
+        oracle of the tests; ``"compiled"``: the same loop and laws compiled with Numba,
+        integrated by a Numba port of SciPy's RK23/RK45/DOP853 or by the Rosenbrock-W method
+        ROS34PW2 (see :mod:`resilient_dsc.sim.compiled`). Unset: chosen automatically, see
+        :func:`choose_path` (compiled whenever Numba is importable and the compiled path can
+        run the request; ``result.stats["choice"]`` says what ran and why,
+        ``result.stats["note"]`` why the reference path ran instead).
     method, rtol, atol, max_step : integrator settings (SciPy semantics). Unset values come
         from the scenario's ``[solver]`` table, then from :class:`ReferenceOptions`
-        (DOP853, rtol 1e-11, atol 1e-13).
+        (DOP853, rtol 1e-11, atol 1e-13); with ``backend`` and ``method`` both unset the
+        method is chosen for the problem (:func:`choose_path`; rtol and atol still come from
+        the call, then ``[solver]``).
     divergence_bound : float
         A state beyond this magnitude ends the run with status ``"diverged"`` (default 1e6).
     max_nfev : int, optional
@@ -116,7 +128,7 @@ def simulate(
     """
     if not isinstance(scenario, Scenario):
         scenario = cached_scenario(scenario)
-    if backend not in BACKENDS:
+    if backend is not None and backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     devices = dict(sample_period=sample_period, u_max=u_max, quantum=quantum, noise=noise)
     if dict(scenario.options).get("realloop") is not None or any(
@@ -124,9 +136,13 @@ def simulate(
     ):
         from ..realloop import simulate_realloop
 
+        if signals is not None:
+            raise InputError("signals: a real-loop run stores every signal; omit signals")
+        # backend unset: the real loop's own default (realloop decides what it can compile)
+        chosen = {} if backend is None else {"backend": backend}
         return simulate_realloop(
             scenario,
-            backend=backend,
+            **chosen,
             controller=controller,
             horizon=horizon,
             output_step=output_step,
@@ -151,6 +167,12 @@ def simulate(
     )
     gains = resolve_gains(scenario, controller)
     loop = ClosedLoop(scenario.plant, [make_controller(g) for g in gains])
+    choice = None
+    if backend is None:
+        choice = choose_path(scenario, loop, opts, t_grid, method_given=method is not None)
+        backend = choice.backend
+        if choice.method != opts.method:
+            opts = replace(opts, method=choice.method)
     if backend == "compiled":
         from .progress import reporter
 
@@ -170,11 +192,147 @@ def simulate(
                 locate=loop.locate_error,
                 progress=report,
             )
+    if choice is not None:
+        raw.stats["choice"] = choice.reason
+        if choice.note is not None:
+            raw.stats["note"] = choice.note
     info = {}
     Ls = [g.L for g in gains if isinstance(g, DominationGains)]
     if Ls:
         info["domination_L"] = [g.L if isinstance(g, DominationGains) else None for g in gains]
     return assemble_result(scenario, loop, raw, info)
+
+
+#: explicit pair of the automatic choice, and the one for tight tolerances (rtol below
+#: ``TIGHT_RTOL``: DOP853's 8th order takes fewer calls there)
+AUTO_EXPLICIT, AUTO_EXPLICIT_TIGHT, TIGHT_RTOL = "RK45", "DOP853", 1e-8
+#: the automatic choice takes ROS34PW2 when an explicit pair would need more than this many
+#: steps for stability alone (``T * lambda_fast / 3.3``), with at most ``STIFF_MAX_STATES``
+#: states (one dense LU per step)
+STIFF_STEPS, STIFF_MAX_STATES = 2000, 64
+#: RK45's stability interval on the negative real axis (|h lambda| <= ~3.3)
+RK45_STABILITY = 3.3
+#: methods the compiled backend runs (kept here so the choice needs no Numba import)
+_COMPILED = ("RK23", "RK45", "DOP853", *COMPILED_ONLY_METHODS)
+
+
+@dataclass(frozen=True)
+class PathChoice:
+    """What the automatic choice runs (``backend``, ``method``), why, and a fallback note."""
+
+    backend: str
+    method: str
+    reason: str
+    note: str | None = None
+
+
+def fast_filter_rate(loop: ClosedLoop) -> float:
+    """The fastest filter rate ``max 1/kappa_{i,j}`` of the proposed controllers (16): the
+    stiffness the controllers add to the loop (0 when no controller has filters)."""
+    rates = [
+        1.0 / k
+        for c in loop.controllers
+        if isinstance(c.gains, ProposedGains)
+        for k in c.gains.kappa
+        if k > 0
+    ]
+    return max(rates, default=0.0)
+
+
+def numba_available() -> bool:
+    """Whether the compiled backend can run here (Numba importable)."""
+    return importlib.util.find_spec("numba") is not None
+
+
+#: with the scenario's compiled module not yet in the disk cache, the automatic choice runs
+#: loops up to this many states on the reference path (a first compile takes ~30-120 s on
+#: a 2-core machine, ~50x a reference run of Example 2 at rtol 1e-6); larger loops compile
+COLD_MAX_STATES = 200
+
+
+def compiled_cached(loop: ClosedLoop, method: str) -> bool:
+    """Whether the compiled entry point of ``loop`` and ``method`` is already compiled in this
+    process or in Numba's disk cache (so a run costs no compile)."""
+    from ._fast.rosenbrock import driver_entry
+    from .compiled import compile_plant
+
+    mod = compile_plant(loop.plant).module
+    entry = driver_entry(mod, method, "run_record")
+    if entry.signatures:
+        return True
+    folder = Path(mod.__file__).parent / "__pycache__"
+    stem = Path(mod.__file__).stem
+    return any(folder.glob(f"{stem}.{entry.__name__}-*.nbi"))
+
+
+def choose_path(
+    scenario: Scenario,
+    loop: ClosedLoop,
+    opts: ReferenceOptions,
+    t_grid: np.ndarray,
+    *,
+    method_given: bool = False,
+) -> PathChoice:
+    """The automatic choice of ``simulate(backend=None)``, measured on this project's
+    examples (docs/performance.md).
+
+    Backend: compiled when Numba is importable, the compiled path runs the method and its
+    code for this scenario's expression shapes is compiled already (in this process or in
+    the disk cache, :func:`compiled_cached`; the cache is shared by every later process,
+    gain, initial state and tolerance) or the loop has more than 200 states; otherwise the
+    reference path, with a ``note`` saying why. Measured here: a cold compile of Example 2
+    takes ~120 s on the loaded 2-core machine, a reference run at rtol 1e-6 ~1-2 s, so a
+    small cold loop runs once on the reference path rather than wait; a warm process loads
+    the cached code in ~1 s and then runs in milliseconds.
+
+    Method, when the call names none (the scenario's ``[solver]`` method is its reproduction
+    setting for the reference path, used when ``backend`` is given): the explicit pair RK45
+    (DOP853 for ``rtol < 1e-8``), unless the loop is so stiff that an explicit pair would be
+    step-limited by stability, ``T * lambda_fast / 3.3 > 2000`` steps with
+    ``lambda_fast = max 1/kappa`` (:func:`fast_filter_rate`) and at most 64 states: then the
+    Rosenbrock-W method ROS34PW2. On Example 2 (1/kappa = 100, T = 20 s: ~600 such steps)
+    the explicit pair is as fast at equal accuracy, since its steps are set by accuracy for
+    the first ~8 s, where ROS34PW2 (order 3) needs as many; with 1/kappa = 1000 ROS34PW2 is
+    ~2.4x faster. A stiff plant (psi) is not detected: name the method for it.
+    """
+    named = method_given
+    method = opts.method
+    if named:
+        why = "as given"
+    else:
+        T = float(t_grid[-1] - t_grid[0])
+        lam = fast_filter_rate(loop)
+        stab_steps = T * lam / RK45_STABILITY
+        if stab_steps > STIFF_STEPS and loop.n_states <= STIFF_MAX_STATES:
+            method = "ROS34PW2"
+            why = f"stiff loop (1/kappa = {lam:g}: ~{stab_steps:.0f} explicit steps for stability)"
+        else:
+            method = AUTO_EXPLICIT_TIGHT if opts.rtol < TIGHT_RTOL else AUTO_EXPLICIT
+            why = (
+                f"{loop.n_states} states, too many for the dense LU of ROS34PW2"
+                if stab_steps > STIFF_STEPS
+                else f"not stiff enough for ROS34PW2 (~{stab_steps:.0f} explicit steps for "
+                "stability)"
+            ) + f", rtol {opts.rtol:g}"
+    note = None
+    if not numba_available():
+        note = "reference backend: Numba is not installed (pip install 'resilient-dsc[fast]')"
+    elif method not in _COMPILED:
+        note = f"reference backend: the compiled backend does not run {method}"
+    elif loop.n_states <= COLD_MAX_STATES and not compiled_cached(loop, method):
+        note = (
+            f"reference backend: the compiled code of this scenario and {method} is not cached "
+            "yet (a first compile takes about a minute; run once with backend='compiled' to "
+            "build it)"
+        )
+    if note is not None and method in COMPILED_ONLY_METHODS:
+        if named:  # asked for by name: the compiled backend's own error says what is missing
+            note = None
+        else:
+            method = AUTO_EXPLICIT_TIGHT if opts.rtol < TIGHT_RTOL else AUTO_EXPLICIT
+            why = "ROS34PW2 needs the compiled backend"
+    backend = "reference" if note is not None else "compiled"
+    return PathChoice(backend, method, f"auto: {backend} backend, {method}: {why}", note)
 
 
 def cached_scenario(name_or_path: str | Path) -> Scenario:

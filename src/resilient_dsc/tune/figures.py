@@ -131,7 +131,9 @@ def trajectories_figure(scenario, own, tuned, var: dict, draw: dict, setup) -> F
     res = {}
     for label, gains in (("own", own), ("tuned", tuned)):
         sc = apply_variation(scenario.with_gains(gains), var)
-        res[label] = simulate(sc, horizon=setup.horizon, **solver)  # the reference path
+        res[label] = simulate(
+            sc, backend="reference", horizon=setup.horizon, **solver
+        )  # the reference path
     fig = Figure(figsize=(7.2, 6.0), layout="constrained")
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     colours = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown"]

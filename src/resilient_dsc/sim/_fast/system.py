@@ -18,11 +18,13 @@ from scipy.integrate import DOP853, RK23, RK45
 from ...control import DominationGains, Gains, ProposedGains
 from ...model.plant import Plant
 from .codegen import PlantTables
+from .rosenbrock import ROSENBROCK_METHODS, rosenbrock_tableau
 
 KIND_DSC, KIND_DOMINATION = 0, 1
 
-#: methods the compiled driver runs (SciPy's explicit pairs; tableaux read from SciPy)
-COMPILED_METHODS = ("RK23", "RK45", "DOP853")
+#: methods the compiled driver runs (SciPy's explicit pairs; tableaux read from SciPy) and
+#: the stiff Rosenbrock-W method of rosenbrock_src (coefficients in .rosenbrock)
+COMPILED_METHODS = ("RK23", "RK45", "DOP853", *ROSENBROCK_METHODS)
 
 
 def gain_vector(g: Gains) -> list[float]:
@@ -116,6 +118,8 @@ def tableau(method: str) -> tuple:
             int(m.n_stages),
             float(m.error_estimator_order),
         )
+    if method in ROSENBROCK_METHODS:  # stiff integrator: its own tuple (see .rosenbrock)
+        return rosenbrock_tableau(method)
     m = {"RK23": RK23, "RK45": RK45}[method]
     return (
         False,
