@@ -43,7 +43,7 @@ def example2():
 
 
 def test_example2_proposed_agrees_at_default_tolerances(example2):
-    ref = simulate(example2)
+    ref = simulate(example2, backend="reference")
     fast = simulate(example2, backend="compiled")
     assert fast.status == ref.status == "ok"
     assert max_diff(fast, ref) < SIGNAL_TOL
@@ -58,7 +58,7 @@ def test_example2_proposed_agrees_at_default_tolerances(example2):
 def test_example2_other_controllers_agree(example2, controller):
     sc = with_domination(example2) if controller == "domination" else example2
     kw = {} if controller == "domination" else {"controller": controller}
-    ref = simulate(sc, horizon=5.0, **kw)
+    ref = simulate(sc, backend="reference", horizon=5.0, **kw)
     fast = simulate(sc, horizon=5.0, backend="compiled", **kw)
     assert fast.controllers == ref.controllers
     assert fast.controllers[0] == controller
@@ -66,7 +66,7 @@ def test_example2_other_controllers_agree(example2, controller):
 
 
 def test_example2_rk45_same_steps_as_scipy(example2):
-    ref = simulate(example2, method="RK45", rtol=1e-6, atol=1e-9)
+    ref = simulate(example2, backend="reference", method="RK45", rtol=1e-6, atol=1e-9)
     fast = simulate(example2, method="RK45", rtol=1e-6, atol=1e-9, backend="compiled")
     assert fast.stats["nfev"] == ref.stats["nfev"]
     assert max_diff(fast, ref) < 1e-9
@@ -74,7 +74,7 @@ def test_example2_rk45_same_steps_as_scipy(example2):
 
 def test_divergence_is_detected_with_partial_trajectory(example2):
     kw = {"horizon": 5.0, "divergence_bound": 5.0}
-    ref = simulate(example2, **kw)
+    ref = simulate(example2, backend="reference", **kw)
     fast = simulate(example2, backend="compiled", **kw)
     assert ref.status == fast.status == "diverged"
     assert fast.failure["signal"] == ref.failure["signal"]
@@ -121,14 +121,14 @@ def test_implicit_method_is_refused(example2):
 def test_example1_rk45_states_and_pihat():
     """Example 1 at the baseline script's settings (RK45 rtol 1e-6) on both paths."""
     kw = {"method": "RK45", "rtol": 1e-6, "atol": 1e-9}
-    ref = simulate("example1", **kw)
+    ref = simulate("example1", backend="reference", **kw)
     fast = simulate("example1", backend="compiled", **kw)
     _check_example1(fast, ref)
 
 
 @pytest.mark.slow
 def test_example1_default_tolerances():
-    ref = simulate("example1")
+    ref = simulate("example1", backend="reference")
     fast = simulate("example1", backend="compiled")
     _check_example1(fast, ref)
 
@@ -204,7 +204,7 @@ def scenarios(draw):
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_random_smooth_scenarios_agree(sc):
-    ref = simulate(sc)
+    ref = simulate(sc, backend="reference")
     fast = simulate(sc, backend="compiled")
     assert fast.status == ref.status
     if ref.ok:
@@ -293,7 +293,7 @@ def test_driver_outputs_equal_the_python_outputs(name):
 
 def test_every_column_of_example2_agrees(example2):
     """Same steps as the reference path: every column (states, u, y, phi) and the summary."""
-    ref = simulate(example2, horizon=4.0, **BASE)
+    ref = simulate(example2, backend="reference", horizon=4.0, **BASE)
     fast = simulate(example2, horizon=4.0, backend="compiled", **BASE)
     assert fast.names == ref.names
     assert {"u1", "y2", "phi3"} <= set(fast.names)
@@ -306,7 +306,7 @@ def test_every_column_of_example2_agrees(example2):
 
 def test_every_column_of_a_user_scenario_agrees():
     sc = random_scenario(3, [2, 3, 4], [(0.3, -0.2, 0.3, 2.0, 1.0, 2.0, 3.0, 20.0)] * 3, "proposed")
-    ref = simulate(sc)
+    ref = simulate(sc, backend="reference")
     fast = simulate(sc, backend="compiled")
     assert fast.names == ref.names
     assert max_diff(fast, ref) < SIGNAL_TOL
@@ -401,3 +401,19 @@ def test_cli_large_ring_writes_metrics_and_a_selection(tmp_path, capsys, monkeyp
     head = (out / "trajectory.csv").read_text().splitlines()[0]
     assert head == "t,x5_2,u7"
     assert not (out / "trajectory.parquet").exists()
+
+
+def test_one_call_entry_point_keeps_its_contract(example2):
+    """run_one (used by callers that integrate from a given state) == simulate's run."""
+    from resilient_dsc.sim.compiled import driver_args, prepare
+    from resilient_dsc.sim.simulate import output_grid, solver_options
+
+    opts = solver_options(example2, **BASE)
+    grid = output_grid(2.0, 0.01)
+    prep = prepare(example2.plant, resolve_gains(example2, None))
+    n = prep.layout.n_states
+    out = prep.plant.module.run_one(prep.S, prep.x0, grid, np.arange(n), *driver_args(opts), True)
+    T, Xs, U, rows = out[:4]
+    full = simulate(example2, horizon=2.0, output_step=0.01, backend="compiled", **BASE)
+    assert rows == grid.size and out[4] == 0 and out[8] == full.stats["nfev"]
+    assert np.array_equal(Xs[:rows, 0], full["x1_1"]) and np.array_equal(U[:rows, 2], full["u3"])

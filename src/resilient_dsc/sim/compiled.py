@@ -30,6 +30,7 @@ from ..errors import InputError
 from ..model.plant import Plant
 from ._fast import codegen
 from ._fast.modules import load_module, module_source
+from ._fast.rosenbrock import check_dense_size, driver_entry
 from ._fast.system import (
     COMPILED_METHODS,
     Layout,
@@ -78,7 +79,8 @@ def require_method(method: str) -> None:
     if method not in COMPILED_METHODS:
         raise InputError(
             f"method: the compiled backend runs {', '.join(COMPILED_METHODS)} (explicit "
-            f"Runge-Kutta), got {method!r}; use backend='reference' for {method}"
+            f"Runge-Kutta pairs, Rosenbrock-W), got {method!r}; use backend='reference' for "
+            f"{method}"
         )
 
 
@@ -217,10 +219,13 @@ def integrate_compiled(
     prep = prepare(loop.plant, gains)
     if prep.layout.n_states != loop.n_states:
         raise RuntimeError("compiled layout disagrees with ClosedLoop (report this bug)")
+    check_dense_size(opts.method, loop.n_states)
     t_grid = np.ascontiguousarray(t_grid, dtype=np.float64)
     names, store, out_idx = select_signals(loop, signals)
     mod = prep.plant.module
-    fresh = not mod.run_one.signatures
+    # the one method dispatch (explicit pairs or rosenbrock_src): see _fast.rosenbrock
+    run_record = driver_entry(mod, opts.method, "run_record")
+    fresh = not run_record.signatures
     G, N = t_grid.size, loop.plant.N
     start = time.perf_counter()
     rec = mod.new_record(
@@ -235,9 +240,9 @@ def integrate_compiled(
     )
     band = SETTLING_THRESHOLD
     if progress is None:
-        C, Y = mod.run_one(prep.S, prep.x0, t_grid, rec, *args, band)
+        C, Y = run_record(prep.S, prep.x0, t_grid, rec, *args, band)
     else:
-        C, Y = _run_in_pieces(mod, prep, t_grid, rec, args, band, progress)
+        C, Y = _run_in_pieces(mod, prep, t_grid, rec, args, band, progress, opts.method)
     wall = time.perf_counter() - start
     code = int(C[6])
     rows = int(C[11])
@@ -259,28 +264,32 @@ def integrate_compiled(
     }
     failure = failure_dict(code, C[7], C[8], C[9], opts)
     T, Xs, U, Yo, PHo = rec[0], rec[1], rec[2], rec[3], rec[4]
-    cols: dict[str, np.ndarray] = {}
-    for k, name in enumerate(names):
-        cols[name] = Xs[:rows, k].copy()
+    # one transpose per block (rows of the copy are contiguous columns), not a strided copy
+    # per signal: 2 x 10^4 columns of a ring cost one pass over memory
+    Xt = Xs[:rows].T.copy()
+    cols: dict[str, np.ndarray] = dict(zip(names, Xt, strict=True))
     for group, arr in zip(_OUTPUT_GROUPS, (U, Yo, PHo), strict=True):
+        At = arr[:rows].T.copy()
         for m, i in enumerate(out_idx[group].tolist()):
-            cols[f"{group}{i + 1}"] = arr[:rows, m].copy()
+            cols[f"{group}{i + 1}"] = At[m]
     return CompiledTrajectory(
-        T[:rows].copy(), Xs[:rows], status, failure, stats, signals=cols, metrics=metrics
+        T[:rows].copy(), Xt.T, status, failure, stats, signals=cols, metrics=metrics
     )
 
 
-def _run_in_pieces(mod, prep: Prepared, t_grid, rec, args, band, progress):
+def _run_in_pieces(mod, prep: Prepared, t_grid, rec, args, band, progress, method):
     """The driver called on pieces of the horizon, ~0.1 s of work each, with ``progress``
     after every piece; the carry (state, step size, FSAL derivative) makes it one run."""
-    C, Y, F = mod.new_carry(mod.initial_state(prep.S, prep.x0, t_grid[0]))
+    new_carry = driver_entry(mod, method, "new_carry")
+    integrate_carry = driver_entry(mod, method, "integrate_carry")
+    C, Y, F = new_carry(mod.initial_state(prep.S, prep.x0, t_grid[0]))
     t0, t_end = float(t_grid[0]), float(t_grid[-1])
     piece = (t_end - t0) / 1000.0
     t_stop = t0
     while True:
         t_stop = min(t_end, t_stop + piece)
         began = time.perf_counter()
-        mod._integrate(prep.S, t_grid, rec, C, Y, F, t_stop, *args, band)
+        integrate_carry(prep.S, t_grid, rec, C, Y, F, t_stop, *args, band)
         spent = time.perf_counter() - began
         progress(float(C[0]), t_end, int(C[2]))
         if C[6] != 0 or C[0] >= t_end:

@@ -286,7 +286,9 @@ def new_carry(X0):
 
 
 @_jit
-def _integrate(S, t_grid, rec, C, Y, F, t_stop, rtol, atol, max_step, bound, max_nfev, tab, band):
+def integrate_carry(
+    S, t_grid, rec, C, Y, F, t_stop, rtol, atol, max_step, bound, max_nfev, tab, band
+):
     """Integrate the closed loop from the carry ``(C, Y, F)`` over ``t_grid`` until the first
     accepted step that reaches ``t_stop`` (inf: the horizon), recording rows into ``rec``;
     see the module docstring. ``tab = (dop, A, B, C, E, E3, E5, P, D, AX, CX, n_stages,
@@ -558,11 +560,64 @@ def initial_state(S, x0, t0):
 
 
 @_jit
-def run_one(S, x0, t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band):
-    """One whole run from the plant initial state ``x0`` into ``rec``; returns the carry."""
+def run_record(S, x0, t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band):
+    """One whole run from the plant initial state ``x0`` into ``rec``; returns ``(C, Y)``."""
     C, Y, F = new_carry(initial_state(S, x0, t_grid[0]))
-    _integrate(S, t_grid, rec, C, Y, F, math.inf, rtol, atol, max_step, bound, max_nfev, tab, band)
+    integrate_carry(
+        S, t_grid, rec, C, Y, F, math.inf, rtol, atol, max_step, bound, max_nfev, tab, band
+    )
     return C, Y
+
+
+@_jit
+def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, want_u):
+    """One call from the full closed-loop state ``X0`` (e.g. a sampled-data hold interval).
+
+    Returns ``(T, Xs, U, rows, status, fail_index, fail_time, fail_value, nfev, steps,
+    rejected, y_last)``; ``U`` (rows, N) holds u_i only with ``want_u``; rows past ``rows``
+    are unused. Built on :func:`integrate_carry` (same steps).
+    """
+    N = S[6].shape[0]
+    none = np.empty(0, dtype=np.int64)
+    every = np.arange(N) if want_u else none
+    rec = new_record(t_grid.size, store_idx.size, store_idx, every, none, none, N, 0)
+    C, Y, F = new_carry(X0)
+    integrate_carry(
+        S, t_grid, rec, C, Y, F, math.inf, rtol, atol, max_step, bound, max_nfev, tab, 0.0
+    )
+    return (
+        rec[0],
+        rec[1],
+        rec[2],
+        int(C[C_ROWS]),
+        int(C[C_STATUS]),
+        int(C[C_FIDX]),
+        C[C_FTIME],
+        C[C_FVAL],
+        int(C[C_NFEV]),
+        int(C[C_STEPS]),
+        int(C[C_REJ]),
+        Y,
+    )
+
+
+@_jit
+def run_one(S, x0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, want_u):
+    """One run from the plant initial state ``x0`` (controllers initialised inside); returns
+    the tuple of :func:`_integrate`."""
+    return _integrate(
+        S,
+        initial_state(S, x0, t_grid[0]),
+        t_grid,
+        store_idx,
+        rtol,
+        atol,
+        max_step,
+        bound,
+        max_nfev,
+        tab,
+        want_u,
+    )
 
 
 @_jit_parallel
@@ -581,7 +636,7 @@ def run_batch(S, x0s, CPs, PHs, t_grid, rtol, atol, max_step, bound, max_nfev, t
     for r in prange(R):
         Sr = (S[0], S[1], S[2], S[3], S[4], S[5], si, CPs[r], PHs[r], S[9], S[10])
         rec = new_record(G, 0, none, none, none, none, N, ring)
-        C, Y = run_one(Sr, x0s[r], t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band)
+        C, Y = run_record(Sr, x0s[r], t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band)
         status = int(C[C_STATUS])
         finish_metrics(rec, int(C[C_ROWS]), status == ST_OK, Y, si, window, metrics[r])
         info[r, 0] = status
