@@ -366,7 +366,7 @@ def test_selected_signals_equal_the_full_run(example2):
     with pytest.raises(InputError, match="no signal 'x9_1'"):
         simulate(example2, horizon=1.0, backend="compiled", signals=["x9_1"], **BASE)
     with pytest.raises(InputError, match="signals: selecting signals needs backend='compiled'"):
-        simulate(example2, horizon=1.0, signals=["x1_1"], **BASE)
+        simulate(example2, horizon=1.0, signals=["x1_1"], backend="reference", **BASE)
 
 
 def test_cli_large_ring_writes_metrics_and_a_selection(tmp_path, capsys, monkeypatch):
