@@ -181,3 +181,23 @@ def test_retry_failed_reruns_exactly_the_failed_trials(tmp_path):
     for t in rerun:
         assert t.params == bad[t.user_attrs["retry_of"]]
     assert st.retry_failed(study) == []  # nothing left to retry
+
+
+@pytest.mark.slow
+def test_every_output_with_figures_and_suggest(tmp_path, capsys):
+    from resilient_dsc.cli import main as cli_main
+
+    spec = write_spec(tmp_path, trials=4, batch=2, suggest=True)
+    code = cli_main(["tune", str(spec), "--out", str(tmp_path / "o"), "--in-process"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "trial" in captured.err  # the progress bar went to stderr
+    for name in ("study.journal", "report.md", "report.json", "tuned.toml", "pareto.png",
+                 "convergence.png", "trajectories.png"):  # fmt: skip
+        assert (tmp_path / "o" / name).stat().st_size > 0, name
+    report = json.loads((tmp_path / "o" / "report.json").read_text())
+    labels = [r["gains"] for r in report["validation"]]
+    assert labels[:2] == ["tuned", "scenario's own"]
+    assert "check --suggest" in labels or "not validated" in report["suggest_note"]
+    assert "failing" in report["theorem"]
+    assert cli_main(["check", str(tmp_path / "o" / "tuned.toml"), "--u-max", "50"]) in (0, 1)

@@ -18,7 +18,13 @@ from .objective import summarize
 from .space import gain_table, gains_of, param_names
 from .spec import TuneSpec
 from .training import variation
-from .validate import nominal_probe, run_candidates, suggested_gains, table_row
+from .validate import (
+    nominal_probe,
+    run_candidates,
+    suggested_gains,
+    table_row,
+    theorem_summary,
+)
 
 MAX_PARETO = 8  #: Pareto points validated (spread along the front)
 _LABEL = {"tuned": "tuned", "own": "scenario's own", "suggest": "check --suggest"}
@@ -110,6 +116,7 @@ def write_outputs(
         elif spec.controller in ("proposed", "nonadaptive"):
             say("tune: check --suggest gains ...")
             umax = _nominal_u(vsetup, base, client)
+            report["own_nominal_u_max"] = umax
             sugg, sugg_note = suggested_gains(scenario, base, umax)
             if sugg is not None:
                 why = nominal_probe(vsetup, sugg, client)
@@ -135,6 +142,9 @@ def write_outputs(
             "solver": spec.validation_solver.kwargs() or "the scenario's own",
         }
         report["validation_wall_s"] = round(time.perf_counter() - t0, 3)
+        if "tuned" in val_rows and spec.validation_suggest:
+            say("tune: check on the tuned gains ...")
+            report["theorem"] = theorem_summary(scenario, gains, _nominal_u(vsetup, gains, client))
         if "tuned" in val_rows:
             report["targets"] = _targets(spec, val_rows)
             tuned_path = _write_tuned(spec, scenario, gains, out, report)
@@ -181,14 +191,14 @@ def _spread(front: list, k: int) -> list:
     return [order[i] for i in idx]
 
 
-def _nominal_u(setup: RunSetup, base, client) -> list[float]:
-    """Peak |u_i| per subsystem of the scenario's own gains on its own profile (A2 box)."""
+def _nominal_u(setup: RunSetup, gains, client) -> list[float]:
+    """Peak |u_i| per subsystem of ``gains`` on the scenario's own profile (the A2 box)."""
     from ..sim.batch import simulate_batch
     from ..sweep.run import load_base
 
     run = simulate_batch(
         load_base(setup.ref),
-        [{}],
+        [{"gains": gain_table(gains)}],
         controller=setup.controller,
         horizon=setup.horizon,
         **dict(setup.solver),
@@ -312,6 +322,14 @@ def markdown(spec: TuneSpec, r: dict) -> str:
                 f"{'yes' if t['worst_ultimate_bound_below_stable_bound'] else 'no'}; worst peak "
                 f"abs(u) {_g(t['peak_u_reduction_vs_own'], 3)}x lower than the scenario's own "
                 "gains.",
+                "",
+            ]
+        th = r.get("theorem")
+        if th and "failing" in th:
+            what = "; ".join(th["failing"]) or "none"
+            lines += [
+                f"`resilient-dsc check tuned.toml`: all evaluable conditions hold: "
+                f"{'yes' if th['all_hold'] else 'no'}; failing Theorem 1 conditions: {what}.",
                 "",
             ]
         lines += [f"Validation wall time {r['validation_wall_s']:.1f} s.", ""]

@@ -74,6 +74,13 @@ def make_sampler(spec: TuneSpec, seed: int):
     if spec.sampler == "nsga2":
         return s.NSGAIISampler(seed=seed, population_size=max(8, 2 * spec.batch))
     if spec.sampler == "cmaes":
+        try:
+            import cmaes  # noqa: F401
+        except ImportError:
+            raise InputError(
+                f"{spec.source}: sampler: cmaes needs the cmaes package (pip install cmaes); "
+                "use tpe"
+            ) from None
         return s.CmaEsSampler(seed=seed, n_startup_trials=startup, warn_independent_sampling=False)
     if spec.sampler == "gp":
         try:

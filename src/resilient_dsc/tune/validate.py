@@ -50,6 +50,28 @@ def suggested_gains(scenario: Scenario, own: list, u_max: list[float]) -> tuple[
     return gains, sugg.describe().splitlines()[0]
 
 
+def theorem_summary(scenario: Scenario, gains: list, u_max: list[float]) -> dict:
+    """What ``check`` says about ``gains``: every evaluable condition that fails, A2, A3."""
+    from ..design import check
+
+    if not all(isinstance(g, ProposedGains) for g in gains):
+        return {"note": "Theorem 1 concerns the proposed controller only"}
+    rep = check(scenario.with_gains(gains), u_max=u_max, samples=1024, starts=4)
+    failing = [
+        f"subsystem {s.index}: {c.name} ({c.value:.4g} vs {c.required:.4g})"
+        for s in rep.subsystems
+        for c in s.conditions
+        if c.holds is False
+    ]
+    return {
+        "all_hold": rep.all_hold,
+        "failing": failing,
+        "a2_holds": [s.a2_holds for s in rep.subsystems],
+        "a3_holds": [bool(s.a3.holds) for s in rep.subsystems],
+        "u_max": u_max,
+    }
+
+
 def nominal_probe(setup: RunSetup, gains: list, client=None) -> str | None:
     """None if the gains finish the scenario's own profile within a bounded budget, else why."""
     from dataclasses import replace
