@@ -136,7 +136,13 @@ def test_run_one_matches_an_independently_written_scenario(tmp_path):
     path = tmp_path / "by_hand.toml"
     path.write_text(text)
     res = simulate(
-        load_toml(path), controller="proposed", horizon=2.0, output_step=0.05, rtol=1e-7, atol=1e-9
+        load_toml(path),
+        controller="proposed",
+        horizon=2.0,
+        output_step=0.05,
+        rtol=1e-7,
+        atol=1e-9,
+        backend="reference",  # the spec's backend (simulate's default is now automatic)
     )
     summ = res.summary()
     assert row["status"] == (
