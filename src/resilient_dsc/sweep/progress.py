@@ -82,12 +82,14 @@ class Progress:
                 dynamic_ncols=True,
                 smoothing=0.1,
                 bar_format="{desc} {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} simulations "
-                "{postfix} [{elapsed}<{remaining}, {rate_fmt}]",
+                "[{elapsed}<{remaining}, {rate_fmt}]",
             )
             self._postfix()
 
     def _postfix(self) -> None:
-        self.bar.set_postfix_str(f"({self.already} already done) failed {self.failed}")
+        self.bar.set_description_str(
+            f"sweep ({self.already} already done, failed {self.failed})", refresh=False
+        )
 
     def update(self, rows: int, failed: int = 0) -> None:
         self.done_now += rows
