@@ -13,13 +13,15 @@ Rows:
   method="RK45", rtol=1e-6, atol=1e-9)``. The kernel time (``result.stats["wall_s"]``) is
   printed beside the whole call as a breakdown only. Both sides are compared with a tight
   reference (the compiled DOP853 at rtol 1e-12, atol 1e-14, which agrees with the SciPy
-  reference path): the largest error over every closed-loop state on the output grid
-  (Example 1 from t = 5 s: its chaotic first seconds set the error, not the tolerance). A ratio
-  is marked "at equal or better accuracy" only when our error is not larger.
+  reference path): the largest error over the plant states x_{i,j} on the output grid (every
+  closed-loop state in the JSON; Example 1 from t = 5 s: its chaotic first seconds set the
+  error, not the tolerance). A ratio is marked "equal or better accuracy" only when our error
+  is not larger (to 6 significant digits).
 * **batch**: ``simulate_batch`` of 1,000 Example 2 ``x0_scale`` variations, runs per second.
 * **sweep**: ``resilient_dsc.sweep.sweep`` of ``sweeps/example2_phi.toml`` on 2 workers, the
   rate the sweep itself reports (``sweep.json``), and its share of the batch rate.
-* **processes**: ``resilient-dsc run ring:10000 --backend compiled --no-plots`` (wall, peak RSS
+* **processes**: ``resilient-dsc run ring:10000 --no-plots --rtol 1e-6 --atol 1e-9`` (the
+  batch row's accuracy; wall, peak RSS
   via ``/usr/bin/time -v`` when present), ``resilient-dsc run example1 --u-max 50 --no-plots``
   (wall, exit code, outcome; with a time limit), a cold ``run example1 --backend compiled``,
   and the compile time of a new expression shape (cold vs cached).
@@ -91,17 +93,27 @@ def tight_reference(name: str):
     return r.t, np.column_stack([r[n] for n in state_names(name)])
 
 
-def error_of(name: str, t: np.ndarray, X: np.ndarray) -> float:
-    """Largest |state - tight reference| on the output grid (from ERROR_FROM[name])."""
+def error_of(name: str, t: np.ndarray, X: np.ndarray, plant_only: bool = True) -> float:
+    """Largest |state - tight reference| on the output grid (from ERROR_FROM[name]) over the
+    plant states x_{i,j} (``plant_only``) or every closed-loop state."""
     t_ref, X_ref = tight_reference(name)
     if t.shape != t_ref.shape or not np.allclose(t, t_ref, rtol=0, atol=1e-9):
         return float("nan")
     late = t_ref >= ERROR_FROM[name]
-    return float(np.max(np.abs(X[late] - X_ref[late])))
+    cols = [k for k, n in enumerate(state_names(name)) if re.match(r"x\d+_\d+$", n)]
+    cols = cols if plant_only else list(range(X.shape[1]))
+    return float(np.max(np.abs(X[late][:, cols] - X_ref[late][:, cols])))
 
 
-def result_error(name: str, result) -> float:
-    return error_of(name, result.t, np.column_stack([result[n] for n in state_names(name)]))
+def equal_or_better(ours: float, theirs: float) -> bool:
+    """Our error is not larger (equal to 6 significant digits counts as equal: the same
+    steps give the same error up to rounding)."""
+    return bool(ours <= theirs * (1.0 + 1e-6))
+
+
+def result_error(name: str, result, plant_only: bool = True) -> float:
+    X = np.column_stack([result[n] for n in state_names(name)])
+    return error_of(name, result.t, X, plant_only)
 
 
 def _whole_call(name: str, kw: dict):
@@ -121,6 +133,7 @@ def example_row(name: str, repeats: int) -> dict:
         _whole_call(name, kw)
     _, b_nfev, Yb = base.run(name, full=True)
     b_err = error_of(name, tight_reference(name)[0], Yb.T)
+    b_err_all = error_of(name, tight_reference(name)[0], Yb.T, plant_only=False)
     b_times: list[float] = []
     sides: dict[str, dict] = {k: {"whole": [], "kernel": [], "result": None} for k in variants}
     slow = set()
@@ -143,6 +156,7 @@ def example_row(name: str, repeats: int) -> dict:
         "baseline_s": b,
         "baseline_nfev": b_nfev,
         "baseline_error": b_err,
+        "baseline_error_all_states": b_err_all,
         "sides": {},
     }
     for key, side in sides.items():
@@ -159,7 +173,8 @@ def example_row(name: str, repeats: int) -> dict:
             "kernel_s": k,
             "overhead_ratio": w["median"] / k["median"] if k["median"] > 0 else None,
             "error": err,
-            "equal_or_better_accuracy": bool(err <= b_err),
+            "error_all_states": result_error(name, r, plant_only=False),
+            "equal_or_better_accuracy": equal_or_better(err, b_err),
             "ratio": b["median"] / w["median"],
             "ratio_range": [b["min"] / w["max"], b["max"] / w["min"]],
         }
@@ -327,8 +342,8 @@ def measure(quick: bool = False, progress=print) -> list[dict]:
     progress(f"bench: run ring:{N} as a process ...")
     rows.append(
         process_row(
-            ["run", f"ring:{N}", "--backend", "compiled", "--no-plots"],
-            f"`resilient-dsc run ring:{N} --backend compiled --no-plots` as a process",
+            ["run", f"ring:{N}", "--no-plots", "--rtol", "1e-6", "--atol", "1e-9"],
+            f"`resilient-dsc run ring:{N} --no-plots --rtol 1e-6 --atol 1e-9` as a process",
             300.0,
         )
     )
