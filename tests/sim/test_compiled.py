@@ -326,16 +326,18 @@ def test_compiled_metrics_equal_the_formula_on_the_signals(example2):
     assert all(r["settling_time"] is None for r in fast.summary())
 
 
-def test_split_run_is_identical_to_one_call(example2):
+@pytest.mark.parametrize("method", ["RK45", "DOP853", "ROS34PW2"])
+def test_split_run_is_identical_to_one_call(example2, method):
     """Progress splits the driver call into pieces; the carry makes it the same run."""
     calls = []
-    whole = simulate(example2, horizon=6.0, backend="compiled", **BASE)
+    kw = {**BASE, "method": method}
+    whole = simulate(example2, horizon=6.0, backend="compiled", **kw)
     split = simulate(
         example2,
         horizon=6.0,
         backend="compiled",
         progress=lambda t, t_end, nfev: calls.append((t, t_end, nfev)),
-        **BASE,
+        **kw,
     )
     assert len(calls) > 3
     assert [c[0] for c in calls] == sorted(c[0] for c in calls)
@@ -347,7 +349,7 @@ def test_split_run_is_identical_to_one_call(example2):
         assert np.array_equal(split[n], whole[n]), n
     assert split.summary() == whole.summary()
     # a failure inside a piece ends the run there, with the same partial trajectory
-    kw = {"horizon": 6.0, "divergence_bound": 5.0, "backend": "compiled", **BASE}
+    kw = {**kw, "horizon": 6.0, "divergence_bound": 5.0, "backend": "compiled"}
     a = simulate(example2, **kw)
     b = simulate(example2, progress=lambda *_: None, **kw)
     assert a.status == b.status == "diverged" and a.failure == b.failure
