@@ -22,11 +22,9 @@ def pareto_figure(spec: TuneSpec, complete: list, best: list, chosen, report: di
     """Worst peak |u| (effort) vs worst IAE of x_{i,1} (performance) on the training set."""
     fig = Figure(figsize=(6.4, 4.8), layout="constrained")
     ax = fig.add_subplot()
-    feas = [(t, _xy(t.user_attrs.get("summary", {}))) for t in complete if st.feasible(t)]
+    feas = [(t, _xy(st.summary_of(t))) for t in complete if st.feasible(t)]
     feas = [(t, p) for t, p in feas if p is not None]
-    infeas = [
-        p for t in complete if not st.feasible(t) and (p := _xy(t.user_attrs.get("summary", {})))
-    ]
+    infeas = [p for t in complete if not st.feasible(t) and (p := _xy(st.summary_of(t)))]
     if infeas:
         a = np.array(infeas)
         ax.scatter(a[:, 0], a[:, 1], s=12, marker="x", color="0.7", label="infeasible trials")
@@ -44,7 +42,7 @@ def pareto_figure(spec: TuneSpec, complete: list, best: list, chosen, report: di
             lw=1.2,
             label="non-dominated (effort vs IAE)",
         )
-    if chosen is not None and (p := _xy(chosen.user_attrs.get("summary", {}))):
+    if chosen is not None and (p := _xy(st.summary_of(chosen))):
         ax.scatter(
             [p[0]],
             [p[1]],
@@ -150,8 +148,8 @@ def trajectories_figure(scenario, own, tuned, var: dict, draw: dict, setup) -> F
     ax2.set_xlabel("t (s)")
     desc = ", ".join(f"{k} = {v:.3g}" for k, v in draw.items() if not k.startswith("phi_phase"))
     ax1.set_title(
-        f"{scenario.name}: worst validation profile for the tuned gains\n({desc}; "
-        "dashed: scenario's own gains, solid: tuned)",
+        f"{scenario.name}: worst validation profile for the tuned gains "
+        f"(dashed: scenario's own gains, solid: tuned)\n{desc}",
         fontsize=9,
     )
     for ax in (ax1, ax2):

@@ -26,6 +26,7 @@ from .validate import (
     theorem_summary,
 )
 
+_TRIAL_KEYS = ("objective", "constraints", "own_gains", "requeued_from", "retry_of")
 MAX_PARETO = 8  #: Pareto points validated (spread along the front)
 _LABEL = {"tuned": "tuned", "own": "scenario's own", "suggest": "check --suggest"}
 
@@ -94,7 +95,9 @@ def write_outputs(
             "trial": chosen.number,
             "params": dict(chosen.params),
             "objective": chosen.user_attrs["objective"],
-            "training": _clean(chosen.user_attrs.get("summary", {})),
+            "training": _clean(
+                {k: v for k, v in st.summary_of(chosen).items() if k not in _TRIAL_KEYS}
+            ),
         }
     gains = gains_of(spec, base, chosen.params) if chosen is not None else None
     report["_gains"] = gains

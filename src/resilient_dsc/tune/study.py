@@ -238,6 +238,11 @@ def optimise(
                 on_told(frozen)
 
 
+def summary_of(t) -> dict:
+    """A trial's training summary (worst / mean of each metric, counts)."""
+    return t.user_attrs.get("summary", t.user_attrs)
+
+
 def feasible(t) -> bool:
     return all(c <= 0 for c in t.user_attrs.get("constraints", [1.0]))
 
