@@ -81,6 +81,9 @@ def test_a_changed_spec_is_refused_in_the_same_folder(tmp_path):
         plots=False,
         validate=False,
     )
+    with pytest.raises(InputError, match="holds study 'tiny', not 'other'; use a new --out"):
+        tune(write_spec(tmp_path, trials=2, name="other.toml"), out=tmp_path / "o",
+             progress=False, plots=False, validate=False)  # fmt: skip
     with pytest.raises(InputError, match="study: this folder holds study 'tiny' of a different"):
         tune(
             write_spec(tmp_path, trials=2, samples=3),

@@ -77,7 +77,10 @@ def write_outputs(
             "target": spec.trials,
         },
         "sessions": sessions,
-        "search_wall_s": round(sum(s.get("wall_s", 0.0) for s in sessions), 3),
+        # sessions that evaluated trials (a resume with nothing left only validates)
+        "search_wall_s": round(
+            sum(s.get("wall_s", 0.0) for s in sessions if s.get("trials_run")), 3
+        ),
         "files": [st.JOURNAL],
     }
     # the scenario's own gains on the training set (marked in pareto.png)

@@ -112,9 +112,16 @@ def open_study(spec: TuneSpec, out: Path, fingerprint: str):
     import optuna
 
     quiet_optuna()
+    store = storage(out)
+    others = [n for n in optuna.get_all_study_names(storage=store) if n != spec.name]
+    if others:
+        raise InputError(
+            f"{out}: study: this folder holds study {others[0]!r}, not {spec.name!r}; "
+            "use a new --out (one study per folder)"
+        )
     directions = ["minimize"] * len(spec.objective_names)
     study = optuna.create_study(
-        storage=storage(out),
+        storage=store,
         study_name=spec.name,
         directions=directions,
         sampler=make_sampler(spec, round_seed(spec.seed, 0)),
