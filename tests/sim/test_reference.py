@@ -62,7 +62,8 @@ def test_divergence_names_subsystem_signal_time_and_keeps_partial_trajectory():
 
 
 def test_cli_divergence_exit_code_message_and_partial_csv(tmp_path, capsys):
-    code = cli(["run", str(DATA / "diverging.toml"), "--out", str(tmp_path), "--no-plots"])
+    args = ["run", str(DATA / "diverging.toml"), "--out", str(tmp_path), "--no-plots"]
+    code = cli([*args, "--backend", "reference"])  # no note of the automatic choice
     err = capsys.readouterr().err
     assert code == 3
     assert err.startswith("error: diverged: subsystem 1") and err.count("\n") == 1
