@@ -226,7 +226,8 @@ def test_tls_scheduler_runs_a_sweep_with_the_flags_and_refuses_strangers(
     assert "--tls-cert: missing" in capsys.readouterr().err
 
 
-def test_tls_scheduler_with_daskconfiguration_from_the_environment(tmp_path, tls_cluster):
+@pytest.mark.slow  # two CLI processes: ~35 s on the shared machine
+def test_tls_scheduler_with_dask_configuration_from_the_environment(tmp_path, tls_cluster):
     """The CLI as a process, TLS from DASK_DISTRIBUTED__COMM__TLS__* variables alone."""
     address, certs = tls_cluster
     spec = tmp_path / "tiny.toml"
