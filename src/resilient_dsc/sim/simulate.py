@@ -265,6 +265,14 @@ def compiled_cached(loop: ClosedLoop, method: str) -> bool:
     return any(folder.glob(f"{stem}.{entry.__name__}-*.nbi"))
 
 
+def _cached_or_false(loop: ClosedLoop, method: str) -> bool:
+    """:func:`compiled_cached`, False when the cache cannot be read or written."""
+    try:
+        return compiled_cached(loop, method)
+    except OSError:
+        return False
+
+
 def choose_path(
     scenario: Scenario,
     loop: ClosedLoop,
@@ -319,7 +327,7 @@ def choose_path(
         note = "reference backend: Numba is not installed (pip install 'resilient-dsc[fast]')"
     elif method not in _COMPILED:
         note = f"reference backend: the compiled backend does not run {method}"
-    elif loop.n_states <= COLD_MAX_STATES and not compiled_cached(loop, method):
+    elif loop.n_states <= COLD_MAX_STATES and not _cached_or_false(loop, method):
         note = (
             f"reference backend: the compiled code of this scenario and {method} is not cached "
             "yet (a first compile takes about a minute; run once with backend='compiled' to "
