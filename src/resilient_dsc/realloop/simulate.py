@@ -65,7 +65,7 @@ def simulate_realloop(
     u_max: float | None = None,
     quantum: float | None = None,
     noise: Mapping[str, Any] | None = None,
-    backend: str = "reference",
+    backend: str | None = None,
 ) -> SimulationResult:
     """Run ``scenario`` with its devices (see :mod:`resilient_dsc.realloop`).
 
@@ -73,15 +73,13 @@ def simulate_realloop(
     subsystem: ``sample_period`` (s), ``u_max``, ``quantum`` and ``noise``
     (``{"std": ..., "seed": ..., "kind": "white"|"colored", "tau": ...}``; subsystem i gets
     seed ``seed + i - 1``). Noise and quantisation act at the samples, so they need a sample
-    period. Never raises on divergence: check ``result.status``.
+    period. ``backend``: ``"reference"`` (SciPy), ``"compiled"`` (Numba, see
+    :mod:`resilient_dsc.realloop.compiled`) or ``None``/``"auto"`` (compiled when it can run
+    the options, else the reference with a note in ``result.info["backend_note"]``). Never
+    raises on divergence: check ``result.status``.
     """
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    if backend != "reference":
-        raise InputError(
-            f"{scenario.source}: backend: sample period, sensor, actuator and fault "
-            "options run on the reference backend only; use backend='reference'"
-        )
     spec = effective_spec(
         scenario, sample_period=sample_period, u_max=u_max, quantum=quantum, noise=noise
     )
@@ -106,12 +104,17 @@ def simulate_realloop(
     }
     if any(isinstance(g, DominationGains) for g in gains):
         info["domination_L"] = [g.L if isinstance(g, DominationGains) else None for g in gains]
+    if spec.sample_period is None and not all(s.ideal for s in spec.sensors):
+        raise InputError(
+            f"{scenario.source}: sample_period: noise and quantisation act at the samples; "
+            "give sample_period (or --sample-period) to use them"
+        )
+    engine, note = choose_backend(scenario, spec, backend, opts.method, float(t_grid[-1]))
+    if note:
+        info["backend_note"] = note
+    if engine == "compiled":
+        return _compiled_run(scenario, controllers, spec, t_grid, opts, info)
     if spec.sample_period is None:
-        if not all(s.ideal for s in spec.sensors):
-            raise InputError(
-                f"{scenario.source}: sample_period: noise and quantisation act at the samples; "
-                "give sample_period (or --sample-period) to use them"
-            )
         loop = DeviceClosedLoop(scenario.plant, controllers, spec)
         raw = integrate_reference(loop.rhs, loop.initial_state(), t_grid, opts)
         result = assemble_result(scenario, loop, raw, info)
@@ -133,3 +136,65 @@ def _commanded(loop: DeviceClosedLoop, t: np.ndarray, X: np.ndarray) -> np.ndarr
 def _sampled_result(scenario: Scenario, loop, raw, info: dict) -> SimulationResult:
     held = {k: raw.held[k] for k in ("u", "y", "phi", "ucmd", "ymeas")}
     return assemble_result(scenario, loop, raw, info, outputs=held)
+
+
+def choose_backend(
+    scenario: Scenario, spec: RealLoopSpec, backend: str | None, method: str, horizon: float
+) -> tuple[str, str | None]:
+    """``(engine, note)``: ``"compiled"`` or ``"reference"``, and why the reference runs when
+    the compiled engine was asked for or would have been chosen (None: no note).
+
+    ``backend="compiled"`` that cannot run raises an :class:`InputError` with the reason.
+    """
+    if backend == "reference":
+        return "reference", None
+    if backend not in ("compiled", "auto", None):
+        raise InputError(
+            f"{scenario.source}: backend: must be reference, compiled or auto, got {backend!r}"
+        )
+    reason = _compiled_obstacle(scenario, spec, method, horizon)
+    if reason is None:
+        return "compiled", None
+    if backend == "compiled":
+        raise InputError(f"{scenario.source}: backend: {reason}; use backend='reference'")
+    return "reference", f"reference backend: {reason}"
+
+
+def _compiled_obstacle(scenario, spec: RealLoopSpec, method: str, horizon: float) -> str | None:
+    """Why the compiled real loop cannot run this (None: it can)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return "the compiled real loop needs Numba (pip install 'resilient-dsc[fast]')"
+    from ..sim._fast.system import COMPILED_METHODS
+
+    if method not in COMPILED_METHODS:
+        return f"the compiled backend runs {', '.join(COMPILED_METHODS)}, not {method}"
+    if spec.sample_period is None:
+        from .compiled import MAX_DROPOUT_WINDOWS, faulted_plant
+
+        if faulted_plant(scenario.plant, spec, horizon) is None:
+            return (
+                "a continuous-time dropout fault with more than "
+                f"{MAX_DROPOUT_WINDOWS} windows in the horizon runs on the reference only "
+                "(or give a sample_period)"
+            )
+    return None
+
+
+def _compiled_run(scenario, controllers, spec, t_grid, opts, info) -> SimulationResult:
+    """The real loop on the compiled engine (:mod:`resilient_dsc.realloop.compiled`)."""
+    from ..sim.closed_loop import ClosedLoop
+    from .compiled import faulted_plant, integrate_device_compiled, integrate_sampled_compiled
+
+    if spec.sample_period is not None:
+        loop = ClosedLoop(scenario.plant, controllers)
+        raw = integrate_sampled_compiled(loop, spec, t_grid, opts)
+        return _sampled_result(scenario, loop, raw, info)
+    plant = faulted_plant(scenario.plant, spec, float(t_grid[-1]))
+    loop = DeviceClosedLoop(scenario.plant, controllers, spec)  # faults applied once, here
+    raw = integrate_device_compiled(loop, spec, t_grid, opts, plant=plant)
+    result = assemble_result(scenario, loop, raw, info)
+    ucmd = _commanded(loop, raw.t, raw.X)
+    result.signals.update({f"ucmd{i + 1}": ucmd[:, i] for i in range(loop.plant.N)})
+    return result

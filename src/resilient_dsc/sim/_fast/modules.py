@@ -71,6 +71,8 @@ def module_source(plant_src: str) -> str:
     deps = Path(laws.__file__).read_text() + Path(__file__).with_name("jitlaws.py").read_text()
     laws_hash = _digest(deps)[:16]
     driver = (Path(__file__).with_name("driver_src.py")).read_text()
+    # the sampled-data real loop (uses the driver's names; compiled only when called)
+    driver += "\n\n" + Path(__file__).with_name("sampled_src.py").read_text()
     # the stiff Rosenbrock-W integrator (same names; compiled only when called)
     driver += "\n\n" + Path(__file__).with_name("rosenbrock_src.py").read_text()
     header = _HEADER.format(numba=numba.__version__, laws=laws_hash)

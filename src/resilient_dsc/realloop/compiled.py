@@ -1,0 +1,400 @@
+"""The real loop on the compiled (Numba) engine.
+
+* sampled data (:func:`integrate_sampled_compiled`): the loop of
+  :func:`~resilient_dsc.realloop.loop.integrate_sampled` in compiled code
+  (``sim/_fast/sampled_src.py``): measurement chain, faults, RK4 period update of the
+  controllers and the hold intervals, each integrated by the ordinary compiled driver in hold
+  mode. The noise sequences come from the reference path's own generator
+  (:meth:`NoiseModel.sequence`), so both backends see the same samples.
+* continuous time with saturation and faults (:func:`integrate_device_compiled`): the
+  ordinary compiled run with the actuator limit ``UMAX`` in the system tuple; faults become
+  part of the sensitivity expression trees (:func:`faulted_plant`).
+
+Tables are built from the numeric parameters of the devices only (no user text).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import InputError
+from ..model.plant import Plant
+from ..scenarios.expr import Binary, Call, Expr, Num, Var
+from ..sim.closed_loop import ClosedLoop
+from ..sim.reference import ReferenceOptions, failure_record
+from .faults import DropoutFault, RampFault, StepFault
+from .loop import SampledTrajectory, sample_times
+from .options import RealLoopSpec
+
+#: fault kinds of the compiled fault table (see sampled_src)
+FAULT_CODES = {"step": 1.0, "ramp": 2.0, "dropout": 3.0}
+
+#: most dropout windows a continuous-time run turns into an expression (beyond: reference)
+MAX_DROPOUT_WINDOWS = 200
+
+
+def fault_table(spec: RealLoopSpec) -> np.ndarray:
+    """``FH`` (N, 6): ``[kind, time, p1..p4]`` per subsystem (see ``sampled_src``)."""
+    fh = np.zeros((spec.N, 6))
+    for i, f in enumerate(spec.faults):
+        if f is None:
+            continue
+        if isinstance(f, StepFault):
+            fh[i, :4] = (FAULT_CODES["step"], f.time, f.value, f.width)
+        elif isinstance(f, RampFault):
+            floor = math.nan if f.floor is None else f.floor
+            fh[i, :4] = (FAULT_CODES["ramp"], f.time, f.rate, floor)
+        elif isinstance(f, DropoutFault):
+            fh[i] = (FAULT_CODES["dropout"], f.time, f.period, f.duration, f.floor, f.width)
+        else:  # pragma: no cover - the registry has three kinds
+            raise TypeError(f"unknown fault {f!r}")
+    return fh
+
+
+def quantum_vector(spec: RealLoopSpec) -> np.ndarray:
+    """Quantisation step per subsystem, 0 for an exact sensor."""
+    return np.array([0.0 if s.quantum is None else float(s.quantum) for s in spec.sensors])
+
+
+def umax_vector(spec: RealLoopSpec) -> np.ndarray:
+    return np.array([float(a.u_max) for a in spec.actuators])
+
+
+def noise_matrix(spec: RealLoopSpec, K: int, Ts: float) -> np.ndarray:
+    """``(K, N)`` noise samples, column i from subsystem i's seeded generator."""
+    cols = [s.noise.sequence(K, Ts) if s.noise is not None else np.zeros(K) for s in spec.sensors]
+    return np.ascontiguousarray(np.column_stack(cols)) if cols else np.zeros((K, 0))
+
+
+def _prepared(plant: Plant, gains: list, u_max: np.ndarray):
+    from ..sim.compiled import prepare
+
+    return prepare(plant, gains, u_max=u_max)
+
+
+def _hold_system(S: tuple, N: int) -> tuple:
+    """``S`` with its own HOLD array (the sampled run writes into it)."""
+    return (*S[:10], np.zeros(N + 1))
+
+
+# ----------------------------------------------------------------------------- sampled data
+def integrate_sampled_compiled(
+    loop: ClosedLoop, spec: RealLoopSpec, t_grid: np.ndarray, opts: ReferenceOptions
+) -> SampledTrajectory:
+    """Compiled twin of :func:`~resilient_dsc.realloop.loop.integrate_sampled` (same
+    contract: states on the grid, the held signals, cut at a failure)."""
+    from ..sim.compiled import STATUS_CODES, driver_args, failure_dict
+
+    plant = loop.plant
+    N, nx = plant.N, plant.n_states
+    args = driver_args(opts)
+    Ts = float(spec.sample_period)
+    t_grid = np.ascontiguousarray(t_grid, dtype=np.float64)
+    T = float(t_grid[-1])
+    tk_all = sample_times(T, Ts)
+    K = tk_all.size
+    tb = np.empty(K + 1)
+    tb[:K] = tk_all
+    tb[K] = T
+    for k in range(K - 1):  # the reference's interval ends, min((k + 1) Ts, T)
+        tb[k + 1] = min(float(k + 1) * Ts, T)
+    kidx = np.minimum(np.floor(t_grid / Ts + 1e-9).astype(np.int64), K - 1)
+    prep = _prepared(plant, [c.gains for c in loop.controllers], umax_vector(spec))
+    if prep.layout.n_states != loop.n_states:
+        raise RuntimeError("compiled layout disagrees with ClosedLoop (report this bug)")
+    S = _hold_system(prep.S, N)
+    mod = prep.plant.module
+    fresh = not mod.sampled_run.signatures
+    start = time.perf_counter()
+    rows, C, _Y, bad_input = mod.sampled_run(
+        S,
+        prep.x0,
+        t_grid,
+        kidx,
+        tb,
+        Ts,
+        noise_matrix(spec, K, Ts),
+        quantum_vector(spec),
+        fault_table(spec),
+        *args,
+    )
+    wall = time.perf_counter() - start
+    code = int(C[6])
+    filled = int(C[11])
+    status = STATUS_CODES[code][0]
+    if bad_input >= 0:
+        failure = failure_record(
+            int(C[7]), float(C[8]), None, f"the input u{bad_input + 1} became NaN or infinite"
+        )
+    else:
+        failure = failure_dict(code, C[7], C[8], C[9], opts)
+    Tr, X, U, UC, YM, PH, YO = (np.array(a[:filled]) for a in rows)
+    held = {"u": U, "ucmd": UC, "ymeas": YM, "phi": PH, "y": YO}
+    stats = {
+        "backend": "compiled",
+        "loop": "sampled",
+        "method": opts.method,
+        "rtol": opts.rtol,
+        "atol": opts.atol,
+        "max_step": opts.max_step,
+        "nfev": int(C[2]),
+        "steps": int(C[3]),
+        "rejected": int(C[4]),
+        "status": status,
+        "wall_s": wall,
+        "sample_period": Ts,
+        "samples": K,
+        "first_call_in_process": fresh,
+    }
+    del nx
+    return SampledTrajectory(Tr, X, status, failure, stats, held)
+
+
+# ----------------------------------------------------------------------------- faults as trees
+def _heaviside(arg: Expr) -> Expr:
+    """1 for ``arg >= 0``, 0 below: ``min(1, sign(arg) + 1)``."""
+    return Call("min", (Num(1.0), Binary("+", Call("sign", (arg,)), Num(1.0))))
+
+
+def _minus(t_expr: Expr, c: float) -> Expr:
+    return Binary("-", t_expr, Num(float(c)))
+
+
+def health_expression(fault, horizon: float) -> Expr | None:
+    """``h(t)`` of ``fault`` as a safe expression tree of ``t`` (same values as
+    :meth:`fault.health` up to rounding), or None when it would be too large (a dropout with
+    more than :data:`MAX_DROPOUT_WINDOWS` windows within the horizon)."""
+    t = Var("t")
+    if isinstance(fault, StepFault):
+        v1 = fault.value - 1.0
+        if fault.width > 0:
+            c = Call("min", (Num(fault.width), Call("max", (Num(0.0), _minus(t, fault.time)))))
+            return Binary("+", Num(1.0), Binary("/", Binary("*", Num(v1), c), Num(fault.width)))
+        return Binary("+", Num(1.0), Binary("*", Num(v1), _heaviside(_minus(t, fault.time))))
+    if isinstance(fault, RampFault):
+        drift = Binary(
+            "-",
+            Num(1.0),
+            Binary("*", Num(fault.rate), Call("max", (Num(0.0), _minus(t, fault.time)))),
+        )
+        return drift if fault.floor is None else Call("max", (Num(fault.floor), drift))
+    if isinstance(fault, DropoutFault):
+        count = math.ceil(max(0.0, horizon - fault.time) / fault.period + 1e-9) + 1
+        if count > MAX_DROPOUT_WINDOWS:
+            return None
+        f1 = fault.floor - 1.0
+        w, d = fault.width, fault.duration
+        total: Expr | None = None
+        for k in range(count):
+            a = fault.time + k * fault.period
+            if w > 0:  # trapezoid: rises over [a, a + w], falls over [a + d - w, a + d]
+                s = _minus(t, a)
+                up = Call("min", (Num(w), Call("max", (Num(0.0), s))))
+                down = Call("min", (Num(w), Call("max", (Num(0.0), Binary("-", Num(d), s)))))
+                g = Binary("/", Call("min", (up, down)), Num(w))
+            else:
+                g = Binary("-", _heaviside(_minus(t, a)), _heaviside(_minus(t, a + d)))
+            total = g if total is None else Binary("+", total, g)
+        return Binary("+", Num(1.0), Binary("*", Num(f1), total))
+    raise TypeError(f"unknown fault {fault!r}")
+
+
+def faulted_plant(plant: Plant, spec: RealLoopSpec, horizon: float) -> Plant | None:
+    """``plant`` with every faulted sensitivity replaced by ``h_i(t) * phi0_i(t)`` (None if a
+    fault cannot be written as an expression of reasonable size)."""
+    if all(f is None for f in spec.faults):
+        return plant
+    subs = list(plant.subsystems)
+    for i, f in enumerate(spec.faults):
+        if f is None:
+            continue
+        h = health_expression(f, horizon)
+        if h is None:
+            return None
+        subs[i] = replace(subs[i], sensitivity=Binary("*", h, subs[i].sensitivity))
+    return replace(plant, subsystems=tuple(subs))
+
+
+def check_compiled(scenario_source: str, method: str) -> None:
+    """Refuse, with the reason, what the compiled real loop does not run."""
+    from ..sim._fast.system import COMPILED_METHODS
+
+    if method not in COMPILED_METHODS:
+        raise InputError(
+            f"{scenario_source}: method: the compiled backend runs "
+            f"{', '.join(COMPILED_METHODS)}, got {method!r}; use backend='reference'"
+        )
+
+
+# ----------------------------------------------------------------------------- continuous time
+#: a continuous run stops as "failed" (stalled) when, for STALL_PIECES pieces in a row, its
+#: pace projects more than STALL_NFEV further right-hand-side calls to the horizon
+STALL_NFEV = 1e7
+STALL_PIECES = 2
+PIECE_WALL_S = 0.2
+
+
+def integrate_device_compiled(
+    loop: ClosedLoop,
+    spec: RealLoopSpec,
+    t_grid: np.ndarray,
+    opts: ReferenceOptions,
+    progress=None,
+    plant: Plant | None = None,
+):
+    """Continuous-time loop with saturation ``S[9]`` and faults on the compiled driver
+    (``plant``: the plant to compile, default ``loop.plant``; the faulted one of
+    :func:`faulted_plant`), run in pieces of ~0.2 s so that a run whose step size collapses
+    (the loop turned stiff: explicit Runge-Kutta steps are capped by stability) ends as
+    ``"failed"`` with the cause instead of crawling for hours. Returns a
+    :class:`~resilient_dsc.sim.compiled.CompiledTrajectory` (``u{i}`` applied)."""
+    from ..sim.compiled import (
+        STATUS_CODES,
+        CompiledTrajectory,
+        driver_args,
+        failure_dict,
+        select_signals,
+    )
+    from ..sim.result import SETTLING_THRESHOLD, ULTIMATE_WINDOW
+
+    args = driver_args(opts)
+    plant = loop.plant if plant is None else plant
+    prep = _prepared(plant, [c.gains for c in loop.controllers], umax_vector(spec))
+    if prep.layout.n_states != loop.n_states:
+        raise RuntimeError("compiled layout disagrees with ClosedLoop (report this bug)")
+    mod = prep.plant.module
+    fresh = not mod.integrate_carry.signatures
+    t_grid = np.ascontiguousarray(t_grid, dtype=np.float64)
+    names, store, out_idx = select_signals(loop, None)
+    G, N = t_grid.size, loop.plant.N
+    start = time.perf_counter()
+    rec = mod.new_record(
+        G,
+        store.size,
+        store,
+        out_idx["u"],
+        out_idx["y"],
+        out_idx["phi"],
+        N,
+        mod._window_rows(t_grid, ULTIMATE_WINDOW),
+    )
+    band = SETTLING_THRESHOLD
+    C, Y, F = mod.new_carry(mod.initial_state(prep.S, prep.x0, t_grid[0]))
+    t0, t_end = float(t_grid[0]), float(t_grid[-1])
+    piece = (t_end - t0) / 1000.0
+    t_stop = t0
+    slow = 0
+    stall = None
+    while True:
+        t_before, nfev_before, steps_before = float(C[0]), float(C[2]), float(C[3])
+        t_stop = min(t_end, max(t_stop, t_before) + piece)
+        began = time.perf_counter()
+        mod.integrate_carry(prep.S, t_grid, rec, C, Y, F, t_stop, *args, band)
+        spent = time.perf_counter() - began
+        if progress is not None:
+            progress(float(C[0]), t_end, int(C[2]))
+        if C[6] != 0 or C[0] >= t_end:
+            break
+        advanced = float(C[0]) - t_before
+        calls = float(C[2]) - nfev_before
+        projected = calls / advanced * (t_end - float(C[0])) if advanced > 0 else 0.0
+        slow = slow + 1 if projected > STALL_NFEV else 0
+        if slow >= STALL_PIECES:
+            stall = (float(C[0]), advanced / max(1.0, float(C[3]) - steps_before), projected)
+            break
+        piece *= min(4.0, PIECE_WALL_S / spent) if spent > 0 else 4.0
+        piece = max(piece, (t_end - t0) * 1e-9)
+    wall = time.perf_counter() - start
+    code = int(C[6])
+    rows = int(C[11])
+    metrics = np.empty((N, 5))
+    mod.finish_metrics(
+        rec, rows, code == 0 and stall is None, Y, prep.layout.sysint, ULTIMATE_WINDOW, metrics
+    )
+    status = STATUS_CODES[code][0]
+    failure = failure_dict(code, C[7], C[8], C[9], opts)
+    if stall is not None:
+        status = "failed"
+        failure = _stall_failure(loop, prep, mod, Y, stall, t_end)
+    stats = {
+        "backend": "compiled",
+        "loop": "continuous",
+        "method": opts.method,
+        "rtol": opts.rtol,
+        "atol": opts.atol,
+        "max_step": opts.max_step,
+        "nfev": int(C[2]),
+        "steps": int(C[3]),
+        "rejected": int(C[4]),
+        "status": status,
+        "wall_s": wall,
+        "first_call_in_process": fresh,
+    }
+    T, Xs, U, Yo, PHo = rec[0], rec[1], rec[2], rec[3], rec[4]
+    cols: dict[str, np.ndarray] = {}
+    for k, name in enumerate(names):
+        cols[name] = Xs[:rows, k].copy()
+    for group, arr in zip(("u", "y", "phi"), (U, Yo, PHo), strict=True):
+        for m, i in enumerate(out_idx[group].tolist()):
+            cols[f"{group}{i + 1}"] = arr[:rows, m].copy()
+    if stall is not None:  # append the stalled state (not on the grid) as the last row
+        row = _row_at(mod, prep.S, float(C[0]), Y, N)
+        T = np.append(T[:rows], C[0])
+        for k, name in enumerate(names):
+            cols[name] = np.append(cols[name], Y[store[k]])
+        for group in ("u", "y", "phi"):
+            for i in range(N):
+                cols[f"{group}{i + 1}"] = np.append(cols[f"{group}{i + 1}"], row[group][i])
+        X = np.vstack([Xs[:rows], Y[None, :]])
+        rows += 1
+    else:
+        T, X = T[:rows], Xs[:rows]
+    return CompiledTrajectory(
+        np.array(T[:rows]), X, status, failure, stats, signals=cols, metrics=metrics
+    )
+
+
+def _row_at(mod, S, t: float, Y: np.ndarray, N: int) -> dict:
+    """u (applied), y, phi at one state (through the driver's right-hand side)."""
+    dX = np.empty(Y.size)
+    u, phi = np.zeros(N), np.zeros(N)
+    mod._rhs_call(t, Y, dX, S, u, phi)
+    si = S[6]
+    return {"u": u, "phi": phi, "y": np.array([phi[i] * Y[si[i, 1]] for i in range(N)])}
+
+
+def _stall_failure(loop, prep, mod, Y, stall, t_end) -> dict:
+    """The failure record of a stalled run: the fastest mode of the loop's Jacobian (finite
+    differences of the compiled right-hand side) names the state that forces the tiny steps."""
+    t, h, projected = stall
+    n = Y.size
+    N = loop.plant.N
+    u, phi = np.zeros(N), np.zeros(N)
+    f0 = np.empty(n)
+    mod._rhs_call(t, Y, f0, prep.S, u, phi)
+    J = np.empty((n, n))
+    for k in range(n):
+        d = 1e-7 * max(1.0, abs(Y[k]))
+        Xp = Y.copy()
+        Xp[k] += d
+        fk = np.empty(n)
+        mod._rhs_call(t, Xp, fk, prep.S, u, phi)
+        J[:, k] = (fk - f0) / d
+    with np.errstate(all="ignore"):
+        try:
+            w, V = np.linalg.eig(J)
+            j = int(np.argmax(np.abs(w)))
+            lam = w[j]
+            idx = int(np.argmax(np.abs(V[:, j])))
+            mode = f"fastest mode {lam.real:.3g}{lam.imag:+.3g}j 1/s"
+        except np.linalg.LinAlgError:
+            idx, mode = int(np.argmax(np.abs(Y))), "Jacobian not available"
+    cause = (
+        f"the integrator stalled: steps of {h:.2g} s ({mode}: the loop became stiff), "
+        f"~{projected:.2g} more right-hand-side calls to reach T = {t_end:g} s at this pace"
+    )
+    return {"index": idx, "time": float(t), "value": float(Y[idx]), "cause": cause}

@@ -1,0 +1,346 @@
+# ruff: noqa: F821
+"""Sampled-data real loop on the compiled driver (source text, not a module).
+
+Appended by :mod:`.modules` after ``driver_src.py``, whose names it uses (``_phi``,
+``_rhs_call``, ``integrate_carry``, ``new_record``, ``new_carry``, the carry slots ``C_*``, the
+status codes ``ST_*``) together with the law functions ``dsc_rhs``/``dsc_init``/
+``domination_rhs``/``domination_init``. Same loop as
+:func:`resilient_dsc.realloop.loop.integrate_sampled` (the reference), sample by sample:
+
+1. at ``t_k`` each controller reads ``y_meas = Q(h_i(t_k) phi0_i(t_k) x_{i,1}(t_k) + n_{i,k})``
+   (faults ``h_i`` and quantisation ``Q`` below; the noise ``n_{i,k}`` is generated in Python
+   by the reference path's own generator and passed in);
+2. ``u_k`` = the law at the current state, then one classical RK4 step of the controller ODE
+   over ``Ts`` with ``y`` held (same operation order as ``realloop.sampled.rk4_step``);
+3. the plant is integrated over the hold interval by the ordinary compiled integrator
+   ``integrate_carry`` in hold mode (``S[10]``: ``HOLD[0] = 1``, ``u_i = HOLD[1 + i]``, controller
+   states frozen; ``S[9]`` saturates), the step size carried from interval to interval as the
+   reference passes ``first_step``.
+
+Fault table ``FH`` (N, 6), one row per subsystem ``[kind, time, p1, p2, p3, p4]``: kind 0
+none; 1 step ``[value, width]``; 2 ramp ``[rate, floor (NaN: none)]``; 3 dropout
+``[period, duration, floor, width]`` (the formulas of ``realloop.faults``).
+"""
+
+FAULT_NONE, FAULT_STEP, FAULT_RAMP, FAULT_DROPOUT = 0.0, 1.0, 2.0, 3.0
+
+
+@_inline
+def _health(FH, i, t):
+    """Health factor h_i(t) of the fault table row ``i`` (realloop.faults)."""
+    kind = FH[i, 0]
+    if kind == FAULT_NONE:
+        return 1.0
+    t0 = FH[i, 1]
+    if kind == FAULT_STEP:
+        value = FH[i, 2]
+        w = FH[i, 3]
+        if t < t0:
+            return 1.0
+        if w > 0 and t < t0 + w:
+            return 1.0 + (value - 1.0) * (t - t0) / w
+        return value
+    if kind == FAULT_RAMP:
+        if t <= t0:
+            return 1.0
+        h = 1.0 - FH[i, 2] * (t - t0)
+        floor = FH[i, 3]
+        if math.isnan(floor):
+            return h
+        return max(floor, h)
+    if t < t0:  # dropout
+        return 1.0
+    period = FH[i, 2]
+    d = FH[i, 3]
+    floor = FH[i, 4]
+    w = FH[i, 5]
+    s = np.fmod(t - t0, period)
+    if s >= d:
+        return 1.0
+    if w > 0:
+        if s < w:
+            return 1.0 + (floor - 1.0) * s / w
+        if s > d - w:
+            return 1.0 + (floor - 1.0) * (d - s) / w
+    return floor
+
+
+@_jit
+def faulted_phi(t, S, FH, phi):
+    """phi_i(t) = h_i(t) phi0_i(t) for every subsystem (the plant's sensitivity times the
+    fault's health factor)."""
+    _phi(t, S, phi)
+    for i in range(phi.size):
+        phi[i] *= _health(FH, i, t)
+
+
+@_inline
+def _quantise(v, q):
+    """``q * round(v / q)``, round half to even as Python's ``round`` (q = 0: exact)."""
+    if not q > 0.0:
+        return v
+    x = v / q
+    r = math.floor(x)
+    d = x - r
+    if d > 0.5 or (d == 0.5 and np.fmod(r, 2.0) != 0.0):
+        r += 1.0
+    return q * r
+
+
+@_jit
+def _law(S, i, y, s, ds):
+    """u_i of controller ``i`` at state ``s`` and measurement ``y``; writes d s/dt into ``ds``
+    (the slicing of ``_controllers``)."""
+    si = S[6]
+    CP = S[7]
+    n = si[i, 0]
+    o = si[i, 5]
+    if si[i, 4] == 0:
+        return dsc_rhs(
+            n,
+            CP[o],
+            CP[o + 5 : o + 5 + n],
+            CP[o + 5 + n : o + 5 + 2 * n],
+            CP[o + 5 + 2 * n : o + 4 + 3 * n],
+            CP[o + 1],
+            CP[o + 2],
+            CP[o + 3],
+            CP[o + 4 + 3 * n : o + 4 + 4 * n],
+            y,
+            s,
+            ds,
+        )
+    return domination_rhs(n, CP[o], CP[o + 1 : o + 1 + n], CP[o + 1 + n : o + 1 + 2 * n], y, s, ds)
+
+
+@_jit
+def _law_init(S, i, y0, s):
+    """Controller ``i``'s state from its first measurement (the slicing of ``_initial_state``)."""
+    si = S[6]
+    CP = S[7]
+    n = si[i, 0]
+    o = si[i, 5]
+    if si[i, 4] == 0:
+        dsc_init(
+            n,
+            CP[o],
+            CP[o + 5 : o + 5 + n],
+            CP[o + 5 + n : o + 5 + 2 * n],
+            y0,
+            CP[o + 4 + 4 * n : o + 4 + 5 * n],
+            CP[o + 4],
+            s,
+        )
+    else:
+        domination_init(n, CP[o + 1 + 2 * n : o + 1 + 3 * n], s)
+
+
+@_jit
+def _rk4_period(S, i, y, s, out, Ts, k1, k2, k3, k4, tmp):
+    """``u = law(s, y)`` and one RK4 step of length ``Ts`` into ``out`` (realloop.sampled)."""
+    m = s.size
+    u = _law(S, i, y, s, k1)
+    h2 = 0.5 * Ts
+    for j in range(m):
+        tmp[j] = s[j] + h2 * k1[j]
+    _law(S, i, y, tmp, k2)
+    for j in range(m):
+        tmp[j] = s[j] + h2 * k2[j]
+    _law(S, i, y, tmp, k3)
+    for j in range(m):
+        tmp[j] = s[j] + Ts * k3[j]
+    _law(S, i, y, tmp, k4)
+    h6 = Ts / 6.0
+    for j in range(m):
+        out[j] = s[j] + h6 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+    return u
+
+
+@_jit
+def _sampled_row(r, t_row, t_phi, Y, S, FH, rows, ucmd, uapp, ymeas, phi, nx):
+    """Output row ``r``: time, full state, held u (applied and commanded), ymeas, phi, y."""
+    T, X, U, UC, YM, PH, YO = rows
+    T[r] = t_row
+    for q in range(Y.size):
+        X[r, q] = Y[q]
+    faulted_phi(t_phi, S, FH, phi)
+    si = S[6]
+    for i in range(phi.size):
+        U[r, i] = uapp[i]
+        UC[r, i] = ucmd[i]
+        YM[r, i] = ymeas[i]
+        PH[r, i] = phi[i]
+        YO[r, i] = phi[i] * Y[si[i, 1]]
+
+
+@_jit
+def sampled_run(
+    S, x0, t_grid, kidx, tb, Ts, noise, quantum, FH, rtol, atol, max_step, bound, max_nfev, tab
+):
+    """The sampled-data loop at period ``Ts`` over the sample instants ``tb[0..K-1]``
+    (``tb[K]`` = horizon).
+
+    ``kidx[g]``: the hold interval of grid point ``g`` (as the reference assigns it);
+    ``noise`` (K, N); ``quantum`` (N,), 0 for exact; ``FH`` the fault table. ``S[10]`` must be
+    a HOLD array of this run (it is overwritten). Returns ``(rows, C, Y, bad_input)`` with
+    ``rows = (T, X, U, UCMD, YMEAS, PHI, Y)`` filled up to ``C[C_ROWS]``, the integrator's
+    carry ``C`` (counters, status, failure) and ``bad_input`` the subsystem whose ``u`` became
+    non-finite (-1: none).
+    """
+    si = S[6]
+    N = si.shape[0]
+    nx = si[0, 2]
+    n = si[N - 1, 3]
+    hold = S[10]
+    umax = S[9]
+    K = tb.size - 1
+    G = t_grid.size
+    rows = (
+        np.empty(G + 1),
+        np.empty((G + 1, n)),
+        np.empty((G + 1, N)),
+        np.empty((G + 1, N)),
+        np.empty((G + 1, N)),
+        np.empty((G + 1, N)),
+        np.empty((G + 1, N)),
+    )
+    X0 = np.zeros(n)
+    for q in range(nx):
+        X0[q] = x0[q]
+    C, Y, F = new_carry(X0)
+    cnext = np.empty(n)
+    ucmd = np.zeros(N)
+    uapp = np.zeros(N)
+    ymeas = np.zeros(N)
+    phi = np.zeros(N)
+    u = np.zeros(N)
+    mmax = 0
+    for i in range(N):
+        mmax = max(mmax, si[i, 3] - si[i, 2])
+    k1 = np.empty(mmax)
+    k2 = np.empty(mmax)
+    k3 = np.empty(mmax)
+    k4 = np.empty(mmax)
+    tmp = np.empty(mmax)
+    # local grid and record of one hold interval: [t_k, interior grid points, t_{k+1}]
+    counts = np.zeros(K, dtype=np.int64)
+    for g in range(G):
+        counts[kidx[g]] += 1
+    cap = 2
+    for k in range(K):
+        cap = max(cap, counts[k] + 2)
+    store = np.arange(n)
+    none = np.empty(0, dtype=np.int64)
+    rec = new_record(cap, n, store, none, none, none, N, 0)
+    tloc = np.empty(cap)
+    hold[0] = 1.0
+    filled = 0
+    bad_input = -1
+    for k in range(K):
+        tk = tb[k]
+        tk1 = tb[k + 1]
+        if k > 0:  # the controller states computed at the previous sample
+            for q in range(nx, n):
+                Y[q] = cnext[q]
+        faulted_phi(tk, S, FH, phi)
+        for i in range(N):
+            a = si[i, 2]
+            e = si[i, 3]
+            ymeas[i] = _quantise(phi[i] * Y[si[i, 1]] + noise[k, i], quantum[i])
+            if k == 0:
+                _law_init(S, i, ymeas[i], Y[a:e])
+            ucmd[i] = _rk4_period(S, i, ymeas[i], Y[a:e], cnext[a:e], Ts, k1, k2, k3, k4, tmp)
+            v = ucmd[i]
+            if v > umax[i]:
+                v = umax[i]
+            elif v < -umax[i]:
+                v = -umax[i]
+            uapp[i] = v
+            hold[1 + i] = v
+        # the controller states of this interval against the bound (as the reference)
+        jmax = -1
+        big = -1.0
+        for q in range(nx, n):
+            w = abs(Y[q])
+            if math.isnan(w):
+                jmax = q
+                break
+            if w > big:
+                big = w
+                jmax = q
+        if jmax >= 0 and not abs(Y[jmax]) <= bound:
+            C[C_STATUS] = ST_DIVERGED if math.isfinite(Y[jmax]) else ST_NONFINITE_STATE
+            C[C_FIDX] = jmax
+            C[C_FTIME] = tk
+            C[C_FVAL] = Y[jmax]
+            if filled == 0 or tk > rows[0][filled - 1]:
+                _sampled_row(filled, tk, tk, Y, S, FH, rows, ucmd, uapp, ymeas, phi, nx)
+                filled += 1
+            break
+        for i in range(N):
+            if not math.isfinite(ucmd[i]):
+                bad_input = i
+                break
+        if bad_input >= 0:
+            C[C_STATUS] = ST_NONFINITE
+            C[C_FIDX] = si[bad_input, 1]
+            C[C_FTIME] = tk
+            break
+        # grid points on the sample instant carry x(t_k)
+        tol = 1e-12 * max(1.0, tk)
+        while filled < G and kidx[filled] == k and t_grid[filled] <= tk + tol:
+            _sampled_row(filled, t_grid[filled], tk, Y, S, FH, rows, ucmd, uapp, ymeas, phi, nx)
+            filled += 1
+        g0 = filled
+        tloc[0] = tk
+        m = 1
+        while g0 + m - 1 < G and kidx[g0 + m - 1] == k:
+            tloc[m] = t_grid[g0 + m - 1]
+            m += 1
+        n_inner = m - 1
+        if m == 1 or tloc[m - 1] < tk1:
+            tloc[m] = tk1
+            m += 1
+        if tk1 <= tk:
+            break
+        # the plant over [t_k, t_{k+1}] with u held
+        C[C_T] = tk
+        # local row 0 is t_k; without interior grid points nothing is sampled (no dense
+        # output for the end point, which belongs to the next interval)
+        C[C_FILLED] = 1.0 if n_inner > 0 else float(m)
+        if k == 0:
+            C[C_STARTED] = 0.0  # select_initial_step, as a solver without first_step
+        else:
+            _rhs_call(tk, Y, F, S, u, phi)  # the new solver's first derivative
+            C[C_NFEV] += 1.0
+        integrate_carry(
+            S, tloc[:m], rec, C, Y, F, math.inf, rtol, atol, max_step, bound, max_nfev, tab, 0.0
+        )
+        got = min(int(C[C_FILLED]) - 1, n_inner)
+        for j in range(got):
+            g = g0 + j
+            r_t = rec[0][1 + j]
+            for q in range(n):
+                rows[1][g, q] = rec[1][1 + j, q]
+            rows[0][g] = r_t
+            faulted_phi(r_t, S, FH, phi)
+            for i in range(N):
+                rows[2][g, i] = uapp[i]
+                rows[3][g, i] = ucmd[i]
+                rows[4][g, i] = ymeas[i]
+                rows[5][g, i] = phi[i]
+                rows[6][g, i] = phi[i] * rec[1][1 + j, si[i, 1]]
+        filled = g0 + got
+        if C[C_STATUS] != ST_OK:
+            t_fail = C[C_T]
+            if filled == 0 or t_fail > rows[0][filled - 1]:
+                _sampled_row(filled, t_fail, t_fail, Y, S, FH, rows, ucmd, uapp, ymeas, phi, nx)
+                filled += 1
+            break
+    if C[C_STATUS] == ST_OK:
+        while filled < G:  # horizon on a sample instant after the last hold
+            tg = t_grid[filled]
+            _sampled_row(filled, tg, tg, Y, S, FH, rows, ucmd, uapp, ymeas, phi, nx)
+            filled += 1
+    C[C_ROWS] = filled
+    return rows, C, Y, bad_input
