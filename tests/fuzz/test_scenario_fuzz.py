@@ -25,6 +25,7 @@ from fuzz._fuzz import (
 from hypothesis import assume, given, settings
 
 from resilient_dsc.scenarios import Scenario, load_scenario, scenario_from_dict
+from resilient_dsc.scenarios.schema import one_line
 
 BASES = scenario_bases()
 BYTES = shipped_bytes()
@@ -120,9 +121,14 @@ def test_scenario_bytes_slow(tmp_path_factory, data):
         "/",
         ".",
         "a\nb.toml",
+        "x" * 5000,
+        "x" * 5000 + ".toml",
+        "a\x00b",
+        "a\x00b.toml",
     ],
 )
 def test_scenario_names(name):
     """A scenario argument (shipped name, ``ring:N``, path) that is not a scenario."""
     source = name if name.startswith("ring:") or name == "example3" else str(Path(name))
+    source = one_line(source, 200)  # how the message shows it: escaped, at most 200 characters
     check_outcome("load_scenario(name)", lambda: load_scenario(name), source, Scenario)

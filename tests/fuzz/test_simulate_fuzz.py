@@ -26,7 +26,9 @@ from resilient_dsc.sim import simulate
 from resilient_dsc.sim.gain_rule import GainRuleError
 from resilient_dsc.sim.result import SimulationResult
 
-BASES = scenario_bases()
+# not the real-loop base: its sampled path compiles a Numba kernel per new shape, a cost
+# beyond the per-example CPU budget (tests/realloop covers that path)
+BASES = [b for b in scenario_bases() if "sample_period" not in b]
 EXTREME_NUMBERS = st.one_of(
     st.sampled_from([1e300, -1e300, 1e-300, 0.0, 1e6, -1e6, 1e-12, 1.0, 2**62, -3]),
     st.floats(min_value=-1e12, max_value=1e12, allow_nan=False),

@@ -86,6 +86,13 @@ def test_hostile_grids(grid):
     check_tree({"scenario": "example2", "stable_bound": 0.1, "grid": grid})
 
 
+@pytest.mark.parametrize("scenario", ["x" * 5000, "[" * 300 + "example1", "a\x00b.toml"])
+def test_hostile_scenario_names_in_a_file(tmp_path, scenario):
+    """The scenario path is resolved against the spec's folder: names the OS refuses."""
+    quoted = scenario.replace(chr(0), "\\u0000")  # TOML's escape for a NUL character
+    check_file(tmp_path, f'scenario = "{quoted}"\nstable_bound = 0.1\n'.encode())
+
+
 @pytest.mark.slow
 @SLOW
 @given(mutated(BASES, max_mutations=5))

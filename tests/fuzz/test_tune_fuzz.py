@@ -7,6 +7,7 @@ from __future__ import annotations
 import tomllib
 
 import pytest
+import tomlkit
 from fuzz._fuzz import FAST, REPO, SLOW, check_outcome, mutated, mutated_bytes
 from hypothesis import given
 
@@ -70,3 +71,11 @@ def test_tune_tree_slow(tree):
 @given(mutated_bytes(BYTES))
 def test_tune_bytes_slow(tmp_path_factory, data):
     check_file(tmp_path_factory.mktemp("t"), data)
+
+
+@pytest.mark.parametrize("scenario", ["x" * 5000, "[" * 300 + "example1", "a\u0000b.toml"])
+def test_hostile_scenario_names_in_a_file(tmp_path, scenario):
+    """The scenario path is resolved against the spec's folder: names the OS refuses."""
+    tree = dict(BASES[0], scenario=scenario)
+    text = tomlkit.dumps(tree)
+    check_file(tmp_path, text.encode())

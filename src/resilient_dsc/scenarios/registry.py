@@ -35,13 +35,21 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if key in SHIPPED:
         return load_toml(shipped_path(key))
     path = Path(key)
-    if path.suffix == ".toml" or path.exists():
+    if path.suffix == ".toml" or _exists(path):
         return load_toml(path)
     raise ScenarioError(
         key,
         "scenario",
         f"not a shipped scenario ({', '.join(SHIPPED)}) nor a .toml file",
     )
+
+
+def _exists(path: Path) -> bool:
+    """``path.exists()`` that is False for names the OS refuses (too long, a NUL byte)."""
+    try:
+        return path.exists()
+    except (OSError, ValueError):
+        return False
 
 
 def _ring(key: str) -> Scenario:

@@ -66,8 +66,8 @@ class ScenarioError(InputError):
     """Bad scenario input: ``str(err)`` is ``FILE: FIELD: what is wrong`` (one line)."""
 
     def __init__(self, source: str, field: str, message: str):
-        field, message = one_line(field, 120), one_line(message)
-        super().__init__(f"{source}: {field}: {message}")
+        text = f"{one_line(source, 200)}: {one_line(field, 120)}: {one_line(message)}"
+        super().__init__(text)
         self.source, self.field, self.message = source, field, message
 
 
@@ -138,7 +138,7 @@ def load_toml(path: str | Path) -> Scenario:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ScenarioError(src, "file", "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # ValueError: a NUL in the name
         raise ScenarioError(src, "file", f"cannot be read: {exc}") from None
     try:
         data = tomllib.loads(text)

@@ -157,7 +157,7 @@ def load_spec(path: str | Path) -> SweepSpec:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(f"{src}: file: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # ValueError: a NUL in the name
         raise InputError(f"{src}: file: cannot be read: {exc}") from None
     try:
         data = tomllib.loads(text)
@@ -179,7 +179,11 @@ def _relative_scenario(spec: SweepSpec, path: Path) -> SweepSpec:
     if s in SHIPPED or s.startswith("ring:") or Path(s).is_absolute():
         return spec
     candidate = path.parent / s
-    return replace(spec, scenario=str(candidate)) if candidate.exists() else spec
+    try:
+        found = candidate.exists()
+    except (OSError, ValueError):  # a name the OS refuses: loading it reports the error
+        found = False
+    return replace(spec, scenario=str(candidate)) if found else spec
 
 
 def spec_from_dict(

@@ -173,7 +173,7 @@ def load_tune_spec(path: str | Path) -> TuneSpec:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError(f"{src}: file: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # ValueError: a NUL in the name
         raise InputError(f"{src}: file: cannot be read: {exc}") from None
     try:
         data = tomllib.loads(text)
@@ -187,7 +187,11 @@ def load_tune_spec(path: str | Path) -> TuneSpec:
     s = spec.scenario
     if s not in SHIPPED and not s.startswith("ring:") and not Path(s).is_absolute():
         candidate = path.parent / s
-        if candidate.exists():
+        try:
+            found = candidate.exists()
+        except (OSError, ValueError):  # a name the OS refuses: loading it reports the error
+            found = False
+        if found:
             spec = replace(spec, scenario=str(candidate))
     return spec
 
