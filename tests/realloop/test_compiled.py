@@ -30,7 +30,7 @@ def test_continuous_saturation_agrees():
     ref, fast = _pair("example2", horizon=0.5, u_max=5.0, rtol=1e-10, atol=1e-12)
     assert ref.ok and fast.ok
     assert np.abs(fast["u1"]).max() == pytest.approx(5.0)
-    assert _max_diff(ref, fast) < 1e-7
+    assert _max_diff(ref, fast) < 1e-6  # ucmd reaches ~30: 1e-7 relative to rounding of kinks
 
 
 def test_sampled_zoh_agrees():

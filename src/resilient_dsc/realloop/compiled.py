@@ -235,6 +235,8 @@ def check_compiled(scenario_source: str, method: str) -> None:
 #: pace projects more than STALL_NFEV further right-hand-side calls to the horizon
 STALL_NFEV = 1e7
 STALL_PIECES = 2
+#: where a stalled explicit run continues (the compiled stiff integrator)
+STIFF_METHOD = "ROS34PW2"
 PIECE_WALL_S = 0.2
 
 
@@ -252,6 +254,7 @@ def integrate_device_compiled(
     (the loop turned stiff: explicit Runge-Kutta steps are capped by stability) ends as
     ``"failed"`` with the cause instead of crawling for hours. Returns a
     :class:`~resilient_dsc.sim.compiled.CompiledTrajectory` (``u{i}`` applied)."""
+    from ..sim._fast.rosenbrock import ROSENBROCK_METHODS
     from ..sim.compiled import (
         STATUS_CODES,
         CompiledTrajectory,
@@ -283,7 +286,15 @@ def integrate_device_compiled(
         mod._window_rows(t_grid, ULTIMATE_WINDOW),
     )
     band = SETTLING_THRESHOLD
-    C, Y, F = mod.new_carry(mod.initial_state(prep.S, prep.x0, t_grid[0]))
+    X0 = mod.initial_state(prep.S, prep.x0, t_grid[0])
+    stiff = opts.method in ROSENBROCK_METHODS
+    if stiff:
+        C, Y, F = mod.new_carry_rosenbrock(X0)
+        advance = mod.rosenbrock_carry
+    else:
+        C, Y, F = mod.new_carry(X0)
+        advance = mod.integrate_carry
+    switched = None
     t0, t_end = float(t_grid[0]), float(t_grid[-1])
     piece = (t_end - t0) / 1000.0
     t_stop = t0
@@ -293,7 +304,7 @@ def integrate_device_compiled(
         t_before, nfev_before, steps_before = float(C[0]), float(C[2]), float(C[3])
         t_stop = min(t_end, max(t_stop, t_before) + piece)
         began = time.perf_counter()
-        mod.integrate_carry(prep.S, t_grid, rec, C, Y, F, t_stop, *args, band)
+        advance(prep.S, t_grid, rec, C, Y, F, t_stop, *args, band)
         spent = time.perf_counter() - began
         if progress is not None:
             progress(float(C[0]), t_end, int(C[2]))
@@ -303,6 +314,14 @@ def integrate_device_compiled(
         calls = float(C[2]) - nfev_before
         projected = calls / advanced * (t_end - float(C[0])) if advanced > 0 else 0.0
         slow = slow + 1 if projected > STALL_NFEV else 0
+        if slow >= STALL_PIECES and not stiff:
+            # explicit steps capped by stability: hand the carry to the stiff method
+            switched = (float(C[0]), advanced / max(1.0, float(C[3]) - steps_before))
+            C, F = _to_rosenbrock(mod, C, Y, F)
+            args = driver_args(replace(opts, method=STIFF_METHOD))
+            advance = mod.rosenbrock_carry
+            stiff, slow = True, 0
+            continue
         if slow >= STALL_PIECES:
             stall = (float(C[0]), advanced / max(1.0, float(C[3]) - steps_before), projected)
             break
@@ -323,6 +342,12 @@ def integrate_device_compiled(
     stats = {
         "backend": "compiled",
         "loop": "continuous",
+        "switched": None
+        if switched is None
+        else (
+            f"{opts.method} -> {STIFF_METHOD} at t = {switched[0]:.6g} s (explicit steps of "
+            f"{switched[1]:.2g} s, capped by stability)"
+        ),
         "method": opts.method,
         "rtol": opts.rtol,
         "atol": opts.atol,
@@ -356,6 +381,15 @@ def integrate_device_compiled(
     return CompiledTrajectory(
         np.array(T[:rows]), X, status, failure, stats, signals=cols, metrics=metrics
     )
+
+
+def _to_rosenbrock(mod, C: np.ndarray, Y: np.ndarray, F: np.ndarray):
+    """The explicit driver's carry as a ROS34PW2 carry (same time, step, counters, rows;
+    f at the current state; no Jacobian yet)."""
+    Cr, _, Fr = mod.new_carry_rosenbrock(Y)
+    Cr[: C.size] = C
+    Fr[: Y.size] = F[: Y.size]
+    return Cr, Fr
 
 
 def _row_at(mod, S, t: float, Y: np.ndarray, N: int) -> dict:

@@ -24,6 +24,9 @@ from ..sim.simulate import assemble_result, resolve_gains, run_settings
 from .loop import DeviceClosedLoop, integrate_sampled
 from .options import RealLoopSpec, realloop_spec
 
+#: the explicit pairs the sampled loop integrates its hold intervals with (both backends)
+EXPLICIT_METHODS = ("RK23", "RK45", "DOP853")
+
 
 def ideal_scenario(scenario: Scenario) -> Scenario:
     """``scenario`` without its real-loop options (used for the domination gain rule, which
@@ -170,6 +173,8 @@ def _compiled_obstacle(scenario, spec: RealLoopSpec, method: str, horizon: float
 
     if method not in COMPILED_METHODS:
         return f"the compiled backend runs {', '.join(COMPILED_METHODS)}, not {method}"
+    if spec.sample_period is not None and method not in EXPLICIT_METHODS:
+        return f"sampled-data runs integrate the hold intervals with {', '.join(EXPLICIT_METHODS)}"
     if spec.sample_period is None:
         from .compiled import MAX_DROPOUT_WINDOWS, faulted_plant
 
