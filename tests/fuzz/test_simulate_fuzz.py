@@ -11,8 +11,6 @@ exception, never a hang (short horizon, a right-hand-side budget and the CPU gua
 from __future__ import annotations
 
 import copy
-import os
-import traceback
 
 import pytest
 from fuzz._fuzz import COUNTS, FAST, SLOW, bounded, event, scenario_bases
@@ -58,11 +56,6 @@ def _known_gap(exc: BaseException) -> str | None:
     xfail tests below (remove the entry when they pass)."""
     if isinstance(exc, GainRuleError):
         return "GainRuleError"
-    files = [f.filename for f in traceback.extract_tb(exc.__traceback__)]
-    if isinstance(exc, ArithmeticError | ValueError) and any(
-        f.endswith(os.path.join("realloop", "loop.py")) for f in files
-    ):
-        return "math error in phi on the sampled path"
     if isinstance(exc, ValueError) and "initial state `y0` must be finite" in str(exc):
         return "non-finite controller initial state (SciPy ValueError)"
     return None
@@ -168,10 +161,8 @@ def test_gap_gain_rule_failure_is_not_an_input_error(tmp_path, capsys):
     assert _run(tmp_path, CHAIN.format(x0="1e300", phi="1", controller=DOMINATION)) in (2, 3)
 
 
-@pytest.mark.xfail(strict=True, raises=OverflowError, reason="realloop/loop.py: reported")
-def test_gap_phi_overflow_on_the_sampled_path(tmp_path, capsys):
-    """phi overflowing mid-run: a continuous run ends 'nonfinite' (exit 3), a sampled one
-    raises OverflowError."""
+def test_phi_overflow_mid_run_is_a_failed_run(tmp_path, capsys):
+    """phi overflowing mid-run ends the run as 'nonfinite' (exit 3), continuous or sampled."""
     text = CHAIN.format(x0="0.5", phi="exp(exp(1000*t))", controller=DOMINATION + "\nL = 2.0")
     assert _run(tmp_path, text) == 3
     assert _run(tmp_path, text, "--sample-period", "0.01") == 3
