@@ -160,6 +160,7 @@ def main() -> None:
         )
         if args.old:
             old_spec = replace(spec, samples=2)
+            sweep_rate(replace(spec, samples=1), client, per_run_task)  # its kernel loaded
             o, o_cpu, _, _ = sweep_rate(old_spec, client, per_run_task)
             print(
                 f"per-run path (old), {old_spec.n_runs * 3} simulations: {o:.1f} sims/s, "
