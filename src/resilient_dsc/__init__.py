@@ -14,6 +14,7 @@ from .scenarios.ring import pendulum_ring
 from .sim import SimulationFailed, SimulationResult, choose_domination_L, simulate
 from .sim.batch import simulate_batch
 from .sweep import sweep
+from .tune import TuneResult, tune
 
 __version__ = "0.1.0"
 
@@ -25,6 +26,7 @@ __all__ = [
     "ScenarioError",
     "SimulationFailed",
     "SimulationResult",
+    "TuneResult",
     "__version__",
     "check",
     "choose_domination_L",
@@ -34,4 +36,5 @@ __all__ = [
     "simulate",
     "simulate_batch",
     "sweep",
+    "tune",
 ]

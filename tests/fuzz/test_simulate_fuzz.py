@@ -54,8 +54,6 @@ EXTREME_EXPRESSIONS = st.sampled_from(
 def _known_gap(exc: BaseException) -> str | None:
     """Failures outside this fuzz's files, reported to their owners and pinned by the strict
     xfail tests below (remove the entry when they pass)."""
-    if isinstance(exc, GainRuleError):
-        return "GainRuleError"
     if isinstance(exc, ValueError) and "initial state `y0` must be finite" in str(exc):
         return "non-finite controller initial state (SciPy ValueError)"
     return None
@@ -100,7 +98,12 @@ def check_run(tree, folder) -> None:
         COUNTS[("simulate(extreme scenario)", "InputError")] += 1
         event("InputError")
         return
-    except (GainRuleError, ArithmeticError, ValueError) as exc:
+    except GainRuleError as exc:  # no stabilising L: a one-line SimulationError (exit 3)
+        assert "\n" not in str(exc) and "give L explicitly" in str(exc), str(exc)
+        COUNTS[("simulate(extreme scenario)", "no domination L")] += 1
+        event("no domination L")
+        return
+    except (ArithmeticError, ValueError) as exc:
         gap = _known_gap(exc)
         if gap is None:
             raise
@@ -155,10 +158,11 @@ def _run(tmp_path, text: str, *flags: str) -> int:
     return cli(["run", str(path), "--out", str(tmp_path / "out"), "--no-plots", *flags])
 
 
-@pytest.mark.xfail(strict=True, raises=GainRuleError, reason="sim/gain_rule.py: reported")
-def test_gap_gain_rule_failure_is_not_an_input_error(tmp_path, capsys):
-    """No L on the rule's grid stabilises x(0) = 1e300: ``run`` should say so in one line."""
-    assert _run(tmp_path, CHAIN.format(x0="1e300", phi="1", controller=DOMINATION)) in (2, 3)
+def test_gain_rule_failure_is_one_line(tmp_path, capsys):
+    """No L on the rule's grid stabilises x(0) = 1e300: ``run`` says so in one line, exit 3."""
+    assert _run(tmp_path, CHAIN.format(x0="1e300", phi="1", controller=DOMINATION)) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "give L explicitly" in err[0], err
 
 
 def test_phi_overflow_mid_run_is_a_failed_run(tmp_path, capsys):

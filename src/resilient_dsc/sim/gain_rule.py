@@ -14,6 +14,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 from ..control.gains import DominationGains
+from ..errors import SimulationError
 from .result import SETTLING_THRESHOLD
 
 #: candidate values of L, in increasing order
@@ -42,8 +43,8 @@ RULE_BOUND = 1e3  #: a nominal run whose state passes this is not a stabilising 
 RULE_MAX_NFEV = 300_000  #: nor is one that needs more right-hand-side calls than this
 
 
-class GainRuleError(RuntimeError):
-    """No L on the grid stabilises the nominal loop."""
+class GainRuleError(SimulationError):
+    """No L on the grid stabilises the nominal loop (CLI: one line, exit 3)."""
 
 
 def nominal_is_stable(result) -> bool:
