@@ -1,4 +1,6 @@
-"""Baseline: a plain SciPy script, written straight from SPEC §3, §5 (not using resilient_dsc).
+"""Baseline: a plain SciPy script, written straight from docs/method.md §3, §5.
+
+It does not use resilient_dsc.
 
 ``solve_ivp(RK45, rtol=1e-6, atol=1e-9)`` on a Python right-hand side, for the paper's
 Example 1 and Example 2 with the proposed controller. This is what the compiled path is

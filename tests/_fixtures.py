@@ -1,6 +1,6 @@
 """Scenario snippets shared by tests (TOML text)."""
 
-#: an n = 2 proposed controller with Example 2's gains (SPEC §5), k = (0, K2)
+#: an n = 2 proposed controller with Example 2's gains (docs/method.md §5), k = (0, K2)
 PROPOSED_N2 = """[subsystems.controller]
 type = "proposed"
 D = 2.0

@@ -1,4 +1,4 @@
-"""Deliberately plain re-derivation of the laws, written straight from SPEC §2, §3, §6.
+"""Deliberately plain re-derivation of the laws, written straight from docs/method.md §2, §3, §6.
 
 Shares no code with ``resilient_dsc.control``: 1-based dicts, the textbook formulas, the
 explicit branch of (35) at z = 0. Used as the independent reference in the tests.
@@ -50,7 +50,7 @@ def proposed(D, b, alpha, kappa, delta, rho, sigma, k, y, xh, nubar, Pihat):
 
 
 def proposed_init(D, b, alpha, y0, xh0, Pihat0):
-    """nubar_j(0) = nu_j(0), j = 2..n in order, filter terms zero at t = 0 (SPEC §3)."""
+    """nubar_j(0) = nu_j(0), j = 2..n in order, filter terms zero at t = 0 (docs/method.md §3)."""
     n = len(b)
     e = y0 - xh0[1]
     nubar = {}
@@ -63,7 +63,7 @@ def proposed_init(D, b, alpha, y0, xh0, Pihat0):
 
 
 def domination(L, a, c, y, xh):
-    """Return (u, dxh) of the domination controller of SPEC §6."""
+    """Return (u, dxh) of the domination controller of docs/method.md §6."""
     n = len(a)
     u = -sum(L ** (n - j + 1) * c[j] * xh[j] for j in range(1, n + 1))
     e = y - xh[1]
@@ -73,7 +73,7 @@ def domination(L, a, c, y, xh):
 
 
 def example2_closed_loop_rhs(t, X):
-    """Example 2 (54)-(56) under the proposed controller, written out by hand from SPEC §5.
+    """Example 2 (54)-(56) under the proposed controller, by hand from docs/method.md §5.
 
     X = [x_{1,1}, x_{1,2}, x_{2,1}, x_{2,2}, x_{3,1}, x_{3,2},
          then per subsystem: xh_1, xh_2, nubar_2, Pihat]

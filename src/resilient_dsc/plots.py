@@ -6,7 +6,7 @@ Jeong & Yoo 2020) are composed from these functions in
 
 Every function builds a :class:`matplotlib.figure.Figure` directly (no pyplot, no global
 state) or draws into a ``fig`` it is given (a ``Figure`` or a ``SubFigure``), so that figures
-can be composed panel by panel. Every name a reader sees is 1-based (SPEC).
+can be composed panel by panel. Every name a reader sees is 1-based (docs/method.md).
 
 A run that did not reach the horizon (``result.status != "ok"``), or whose curves are far
 larger than the others on the same axes, does not set the y-range: the range is fitted to the
@@ -49,7 +49,7 @@ DPI = 130  #: resolution of saved PNGs
 FIGSIZE = (8.0, 6.0)  #: default figure size, inches
 TIME_LABEL = "time t (s)"
 
-#: legend label per controller name (SPEC section 6)
+#: legend label per controller name (docs/method.md §6)
 CONTROLLER_LABELS: dict[str, str] = {
     "proposed": "proposed",
     "domination": "domination (ref. [27])",

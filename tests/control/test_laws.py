@@ -1,4 +1,4 @@
-"""The control laws against the plain re-derivation in ``_plain_laws`` (SPEC §2, §3, §6)."""
+"""The control laws against the plain re-derivation in ``_plain_laws`` (method §2, §3, §6)."""
 
 from __future__ import annotations
 
@@ -77,7 +77,7 @@ def test_proposed_matches_plain_derivation(n):
 
 @pytest.mark.parametrize("n", [2, 3, 4, 5])
 def test_initialisation_zeroes_filter_terms(n):
-    """SPEC §3: nubar_j(0) = nu_j(0), so d nubar/dt = 0 at t = 0 whatever y(0), xh(0)."""
+    """docs/method.md §3: nubar_j(0) = nu_j(0), so d nubar/dt = 0 at t = 0 whatever y(0), xh(0)."""
     rng = np.random.default_rng(10 + n)
     g = random_gains(n, rng)
     xh0 = tuple(rng.normal(0, 1, n))

@@ -1,4 +1,4 @@
-"""Plain hand computations of SPEC §2 quantities, independent of resilient_dsc.design.
+"""Plain hand computations of docs/method.md §2 quantities, independent of resilient_dsc.design.
 
 P_s comes from the Kronecker form of A^T P + P A = -I (not SciPy's Lyapunov solver), norms
 from eigenvalues, omega_{i,1} (12) and omega_{i,2} (14) from loops written as in the paper.

@@ -1,4 +1,4 @@
-"""A3 of a faulted sensitivity (issue 6 faults, reported by the checker of issue 3)."""
+"""A3 of a faulted sensitivity (real-loop faults, reported by the design check)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""P_s of (6), A_s, B_s and poles (SPEC §2) against hand computations."""
+"""P_s of (6), A_s, B_s and poles (docs/method.md §2) against hand computations."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""omega_{i,1} (12), omega_{i,2} (14), D_min_theorem and SPEC §4 conditions, against plain
+"""omega_{i,1} (12), omega_{i,2} (14), D_min_theorem and docs/method.md §4 conditions, against plain
 hand computations (tests/design/_hand.py) on the examples and on unseen random scenarios."""
 
 import numpy as np

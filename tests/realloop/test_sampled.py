@@ -17,7 +17,7 @@ from .helpers import linear_chain
 
 
 def _domination_matrices(L, a, c):
-    """d xh/dt = M xh + Ny y and u = K xh for the linear controller of SPEC §6 (n = 2)."""
+    """d xh/dt = M xh + Ny y and u = K xh for the linear controller of docs/method.md §6 (n = 2)."""
     A = np.array([[0.0, 1.0], [0.0, 0.0]])
     B = np.array([0.0, 1.0])
     K = -np.array([L**2 * c[0], L * c[1]])

@@ -108,7 +108,7 @@ def test_lyapunov_equation_residual(b):
 
 
 def test_example2_against_independent_closed_loop():
-    """Whole loop (plant, laws, init, assembly) vs a hand-written RHS of Example 2 (SPEC §5)."""
+    """Whole loop (plant, laws, init, assembly) vs a hand-written Example 2 RHS (method §5)."""
     X0 = example2_initial_state()
     loop = loop_for("example2", "proposed")
     np.testing.assert_allclose(loop.initial_state(), X0, rtol=1e-15, atol=1e-15)

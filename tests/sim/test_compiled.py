@@ -1,6 +1,6 @@
 """Compiled path (sim/compiled.py) against the SciPy reference path.
 
-Agreement contract (issue 4): Example 2 and random smooth scenarios within 1e-6 on every signal
+Agreement contract: Example 2 and random smooth scenarios within 1e-6 on every signal
 at the default tolerances; Example 1 from t = 5 s within 1e-3 on the states and 1% on Pihat
 (slow at the default tolerances; at RK45 rtol 1e-6 in the default suite). The compiled code is
 cached on disk (``$RESILIENT_DSC_CACHE``), so only the first run on a machine compiles.

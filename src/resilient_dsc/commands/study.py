@@ -1,4 +1,4 @@
-"""``resilient-dsc realloop-study``: ultimate bound vs sample period and vs u_max (issue 6)."""
+"""``resilient-dsc realloop-study``: ultimate bound vs sample period and vs u_max."""
 
 from __future__ import annotations
 

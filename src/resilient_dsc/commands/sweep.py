@@ -1,4 +1,4 @@
-"""``resilient-dsc sweep SPEC.toml --out DIR``: a robustness sweep on Dask, resumable."""
+"""``resilient-dsc sweep SWEEP.toml --out DIR``: a robustness sweep on Dask, resumable."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``resilient-dsc tune SPEC.toml --out DIR``: robust gain tuning, resumable."""
+"""``resilient-dsc tune TUNE.toml --out DIR``: robust gain tuning, resumable."""
 
 from __future__ import annotations
 

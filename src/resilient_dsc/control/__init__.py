@@ -1,4 +1,4 @@
-"""What each subsystem runs: observer (3), adaptive DSC (15)-(35), baselines (SPEC §6)."""
+"""What each subsystem runs: observer (3), adaptive DSC (15)-(35), baselines (docs/method.md §6)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,7 @@
-"""Comparison controller of ref. [27]: linear high-gain observer + linear feedback (SPEC §6)."""
+"""Comparison controller of ref. [27] (docs/method.md §6).
+
+A linear high-gain observer and linear feedback.
+"""
 
 from __future__ import annotations
 

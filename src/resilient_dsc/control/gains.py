@@ -1,4 +1,4 @@
-"""Controller parameters as frozen, validated dataclasses (SPEC §2, §3, §6)."""
+"""Controller parameters as frozen, validated dataclasses (docs/method.md §2, §3, §6)."""
 
 from __future__ import annotations
 
@@ -68,7 +68,7 @@ def _order(n: int) -> int:
         raise GainError(
             "order",
             f"n_i = {n}: the method needs n_i >= 2 (a first-order subsystem has no dynamic "
-            "surface; see SPEC §1)",
+            "surface; see docs/method.md §1)",
         )
     return n
 
@@ -77,7 +77,7 @@ def _order(n: int) -> int:
 class ProposedGains:
     """Observer (3) and adaptive DSC (15)-(35) of one subsystem of order ``n = len(b)``.
 
-    ``adaptive=False`` is the ``nonadaptive`` ablation of SPEC §6 (rho = 0, Pihat = 0).
+    ``adaptive=False`` is the ``nonadaptive`` ablation of docs/method.md §6 (rho = 0, Pihat = 0).
     """
 
     D: float  #: observer gain D_i >= 1 of (3)
@@ -129,13 +129,13 @@ class ProposedGains:
 
 
 def binomial_row(n: int, shift: int) -> tuple[float, ...]:
-    """``C(n, j + shift)`` for j = 1..n (SPEC §6 defaults: a: shift 0, c: shift -1)."""
+    """``C(n, j + shift)`` for j = 1..n (docs/method.md §6 defaults: a: shift 0, c: shift -1)."""
     return tuple(float(math.comb(n, j + shift)) for j in range(1, n + 1))
 
 
 @dataclass(frozen=True)
 class DominationGains:
-    """Linear high-gain observer + linear feedback of ref. [27] (SPEC §6).
+    """Linear high-gain observer + linear feedback of ref. [27] (docs/method.md §6).
 
     ``L = None`` means "choose L by the documented rule" (:mod:`resilient_dsc.sim.gain_rule`).
     """

@@ -54,7 +54,7 @@ def H_term(n: int, D: float, kbar, xh) -> float:
 
 
 def dsc_init(n: int, D: float, b, alpha, y0: float, xh0, Pihat0: float, state) -> None:
-    """Initial controller state (SPEC §3): ``xh(0) = xh0``, ``Pihat(0) = Pihat0`` and
+    """Initial controller state (docs/method.md §3): ``xh(0) = xh0``, ``Pihat(0) = Pihat0`` and
     ``nubar_{i,j}(0) = nu_{i,j}(0)`` in order j = 2..n, the filter terms being zero at t = 0."""
     for j in range(n):
         state[j] = xh0[j]
@@ -126,13 +126,13 @@ def dsc_rhs(
 
 
 def domination_init(n: int, xh0, state) -> None:
-    """Initial observer state of the domination controller (SPEC §6)."""
+    """Initial observer state of the domination controller (docs/method.md §6)."""
     for j in range(n):
         state[j] = xh0[j]
 
 
 def domination_rhs(n: int, L: float, a, c, y: float, state, dstate) -> float:
-    """Domination controller of ref. [27] (SPEC §6): returns ``u_i``, writes d xh / dt.
+    """Domination controller of ref. [27] (docs/method.md §6): returns ``u_i``, writes d xh / dt.
 
     ``u = -sum_{j=1..n} L^{n-j+1} c_j xh_j``; observer
     ``d xh_j/dt = xh_{j+1} + L^j a_j (y - xh_1)``, ``d xh_n/dt = u + L^n a_n (y - xh_1)``.

@@ -11,7 +11,7 @@ from .laws import dsc_init, dsc_rhs
 class ProposedController:
     """Observer (3), filters (16), virtual laws (25), (30), law (35), adaptation (26).
 
-    With ``gains.adaptive = False`` this is the ``nonadaptive`` ablation of SPEC §6:
+    With ``gains.adaptive = False`` this is the ``nonadaptive`` ablation of docs/method.md §6:
     ``rho = 0`` and ``Pihat = 0`` throughout.
     """
 

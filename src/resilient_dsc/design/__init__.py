@@ -1,9 +1,9 @@
-"""What the theory says about a scenario's gains (issue 3): ``check(scenario) -> DesignReport``.
+"""What the theory says about a scenario's gains: ``check(scenario) -> DesignReport``.
 
-Observer matrices and ``P_s`` (SPEC §2, (6)), ``omega_{i,1}`` (12), ``omega_{i,2}`` (14), every
-Theorem 1 / Remark 5 condition of SPEC §4, the A2 estimate of each ``k_{i,m}`` and the A3
-extremes of ``phi_i``; ``suggest_gains`` builds gains that meet the evaluable conditions.
-"""
+Observer matrices and ``P_s`` (docs/method.md §2, (6)), ``omega_{i,1}`` (12), ``omega_{i,2}``
+(14), every Theorem 1 / Remark 5 condition of docs/method.md §4, the A2 estimate of each
+``k_{i,m}`` and the A3 extremes of ``phi_i``; ``suggest_gains`` builds gains that meet the
+evaluable conditions."""
 
 from .a2 import A2Estimate as A2Estimate
 from .a2 import estimate_k as estimate_k

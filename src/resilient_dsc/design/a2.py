@@ -2,7 +2,7 @@
 
     |psi_{i,m}| <= k_{i,m} (|x_{1,1}| + ... + |x_{N,1}| + |x_{i,2}| + ... + |x_{i,m}|)   (A2)
 
-on a box of times, states and inputs (SPEC §1). The estimate is the largest ratio
+on a box of times, states and inputs (docs/method.md §1). The estimate is the largest ratio
 
     r = |psi_{i,m}| / max(den, DEN_FLOOR),   den = sum_l |x_{l,1}| + sum_{j=2..m} |x_{i,j}|
 

@@ -30,7 +30,7 @@ class A3Error(InputError):
 
 @dataclass(frozen=True)
 class A3Bounds:
-    """Extremes of ``phi_i`` and ``|dphi_i/dt|`` over ``[0, T]`` (SPEC §1, A3)."""
+    """Extremes of ``phi_i`` and ``|dphi_i/dt|`` over ``[0, T]`` (docs/method.md §1, A3)."""
 
     i: int
     phi_min: float

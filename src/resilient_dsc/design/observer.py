@@ -1,4 +1,4 @@
-"""Observer matrices of SPEC §2: ``A_s``, ``B_s`` and the Lyapunov matrix ``P_s`` of (6).
+"""Observer matrices of docs/method.md §2: ``A_s``, ``B_s`` and the Lyapunov matrix ``P_s`` of (6).
 
 All functions take the Hurwitz coefficients ``b = (b_1, ..., b_n)`` of
 ``s^n + b_1 s^{n-1} + ... + b_n`` (the observer (3) of one subsystem) and are pure.
@@ -20,7 +20,7 @@ def _b(b: Sequence[float]) -> np.ndarray:
 
 
 def A_s(b: Sequence[float]) -> np.ndarray:
-    """Scaled observer-error matrix ``A_s`` of SPEC §2 (first column ``-b``, ones above).
+    """Scaled observer-error matrix ``A_s`` of docs/method.md §2 (first column ``-b``, ones above).
 
     Parameters
     ----------
@@ -39,7 +39,7 @@ def A_s(b: Sequence[float]) -> np.ndarray:
 
 
 def B_s(b: Sequence[float]) -> np.ndarray:
-    """``B_s = [b_1, ..., b_n]^T`` of SPEC §2, shape (n,)."""
+    """``B_s = [b_1, ..., b_n]^T`` of docs/method.md §2, shape (n,)."""
     return _b(b).copy()
 
 

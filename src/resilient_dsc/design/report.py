@@ -1,9 +1,8 @@
 """``check(scenario) -> DesignReport``: what Theorem 1 guarantees for a scenario's gains.
 
-Per subsystem: observer matrices and poles (SPEC §2), ``omega_{i,1}`` (12), ``omega_{i,2}``
-(14), every SPEC §4 condition with value / requirement / margin, the A2 estimate of each
-``k_{i,m}`` (:mod:`.a2`) and the A3 extremes of ``phi_i`` (:mod:`.a3`).
-"""
+Per subsystem: observer matrices and poles (docs/method.md §2), ``omega_{i,1}`` (12),
+``omega_{i,2}`` (14), every docs/method.md §4 condition with value / requirement / margin, the
+A2 estimate of each ``k_{i,m}`` (:mod:`.a2`) and the A3 extremes of ``phi_i`` (:mod:`.a3`)."""
 
 from __future__ import annotations
 
@@ -172,8 +171,10 @@ def _clean(obj):
 
 # ----------------------------------------------------------------------------- box
 def default_box(scenario: Scenario, u_max: Sequence[float]) -> dict[str, tuple[float, float]]:
-    """The A2 box of issue 3: ``t`` in ``[0, T]``; ``x_{i,j}`` in ``+-max(1, 2 |x_{i,j}(0)|)``;
-    ``u_i`` in ``+-u_max[i-1]``."""
+    """The A2 box of the design check.
+
+    ``t`` in ``[0, T]``; ``x_{i,j}`` in ``+-max(1, 2 |x_{i,j}(0)|)``; ``u_i`` in ``+-u_max[i-1]``.
+    """
     box: dict[str, tuple[float, float]] = {"t": (0.0, float(scenario.horizon))}
     for i, s in enumerate(scenario.subsystems, 1):
         for j, x0 in enumerate(s.model.x0, 1):
@@ -223,7 +224,7 @@ def check(
     starts: int = 8,
     progress: Callable[[str], None] | None = None,
 ) -> DesignReport:
-    """Evaluate what Theorem 1, A2 and A3 say about ``scenario`` (issue 3).
+    """Evaluate what Theorem 1, A2 and A3 say about ``scenario``.
 
     Parameters
     ----------
@@ -318,7 +319,7 @@ def check(
 
 
 def _faults(scenario) -> list:
-    """The sensor fault of each subsystem (issue 6 ``[subsystems.fault]``), None where absent."""
+    """The sensor fault of each subsystem (``[subsystems.fault]``), None where absent."""
     from ..realloop.options import realloop_spec
 
     return list(realloop_spec(scenario).faults)

@@ -1,7 +1,7 @@
 """``--suggest``: gains that meet every *evaluable* sufficient condition of Theorem 1.
 
 Starting from the scenario's own gains, each value is raised only as far as the theorem asks
-(never lowered), with the chosen positive margin ``star`` (SPEC §4):
+(never lowered), with the chosen positive margin ``star`` (docs/method.md §4):
 
 * ``k_{i,m}``: kept where the A2 estimate is within it, else ``(1 + k_margin) k_estimated``;
 * ``D_i = max(D_i, 4 (omega_{i,1} + star))``, ``omega_{i,1}`` (12) from the new ``k``;
@@ -55,7 +55,7 @@ def _fmt(v) -> str:
 def suggest_gains(
     scenario: Scenario, report: DesignReport, *, star: float = 1.0, k_margin: float = 0.1
 ) -> Suggestion:
-    """Gains meeting every evaluable condition of SPEC §4 (see module docstring).
+    """Gains meeting every evaluable condition of docs/method.md §4 (see module docstring).
 
     Raises
     ------

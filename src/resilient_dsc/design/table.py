@@ -72,7 +72,7 @@ def format_report(report: DesignReport, *, colour: bool = False) -> str:
             )
             lines.append(f"  Case II set: |z_{i},{n}| <= 0.8814 delta_{i} = {s.case2_z_bound:.6g}")
             lines.append(
-                f"  {'':4}  {'Theorem 1 / Remark 5 (SPEC §4)':<{w}}"
+                f"  {'':4}  {'Theorem 1 / Remark 5 (docs/method.md §4)':<{w}}"
                 f"{'value':>12}{'required':>12}{'margin':>12}"
             )
             for c in s.conditions:

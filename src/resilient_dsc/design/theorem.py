@@ -1,7 +1,7 @@
-"""What Theorem 1 asks of the gains: omega_{i,1} (12), omega_{i,2} (14), SPEC §4 conditions.
+"""What Theorem 1 asks of the gains: omega_{i,1} (12), omega_{i,2} (14), the conditions.
 
-Every condition of SPEC §4 is a strict inequality ``value > required`` (the margins ``(*)``
-are positive constants). :func:`theorem_conditions` evaluates each one that the gains alone
+Every condition of docs/method.md §4 is a strict inequality ``value > required`` (the margins
+``(*)`` are positive constants). :func:`theorem_conditions` evaluates each one that the gains alone
 decide; the filter condition ``1/kappa_{i,j} = M_{Phi,i,j}^2/(2 iota_{i,j}) + 1/2 +
 kappa_{i,j}*`` depends on the bound ``M_{Phi,i,j}`` of ``Phi_{i,j}`` on a compact set the paper
 never computes, so it is reported as *not evaluable* (``holds = None``) next to its necessary
@@ -52,7 +52,7 @@ def D_min_theorem(omega_1: float) -> float:
 
 
 def case2_z_bound(delta: float) -> float:
-    """Half-width of the Case-II set ``|z_{i,n}| <= 0.8814 delta_i`` (SPEC §4)."""
+    """Half-width of the Case-II set ``|z_{i,n}| <= 0.8814 delta_i`` (docs/method.md §4)."""
     return CASE2_FACTOR * float(delta)
 
 
@@ -95,7 +95,7 @@ def theorem_conditions(
     omega_1: float,
     max_pole_real: float,
 ) -> list[Condition]:
-    """Every Theorem 1 / Remark 5 condition of SPEC §4 for one subsystem, in paper order.
+    """Every Theorem 1 / Remark 5 condition of docs/method.md §4 for one subsystem, in paper order.
 
     Parameters
     ----------

@@ -34,7 +34,7 @@ __all__ = ["EX1_UNITS", "EX2_UNITS", "paper_figures", "pendulum_schematic"]
 Runs = Mapping[str, SimulationResult]
 
 EX1_UNITS: dict[str, str] = {}  #: Example 1 is dimensionless
-#: Example 2: x_{i,1} = theta_i, x_{i,2} = dtheta_i/dt, u_i a torque (SPEC section 5)
+#: Example 2: x_{i,1} = theta_i, x_{i,2} = dtheta_i/dt, u_i a torque (docs/method.md §5)
 EX2_UNITS: dict[str, str] = {"x{i}_1": "rad", "x{i}_2": "rad/s", "u{i}": "N·m"}
 
 #: Example 2 pendulum parameters (54): end masses (kg), rod length and spring height (m),

@@ -1,4 +1,4 @@
-"""Into the real loop: ultimate bound vs sample period and vs actuator limit (issue 6).
+"""Into the real loop: ultimate bound vs sample period and vs actuator limit.
 
 Both examples, each controller (proposed, nonadaptive, domination with the gain-rule ``L``):
 

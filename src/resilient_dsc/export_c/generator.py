@@ -1,4 +1,4 @@
-"""C99 code for one subsystem's sampled-data controller (issue 6, deployment).
+"""C99 code for one subsystem's sampled-data controller (deployment).
 
 The generated ``controller_<i>.c`` is a line-by-line transcription of
 :mod:`resilient_dsc.control.laws` (``dsc_init``/``dsc_rhs`` with ``tanh2_over_z`` and
@@ -12,7 +12,7 @@ The gains and ``Ts`` are baked in as constants; the only header used is ``<math.
 API (``i`` = subsystem number)::
 
     typedef struct { double s[CONTROLLER_i_NSTATE]; } controller_i_state;
-    void   controller_i_init(controller_i_state *st, double y0);   /* SPEC §3 initialisation */
+    void   controller_i_init(controller_i_state *st, double y0);   /* method §3 init */
     double controller_i_step(controller_i_state *st, double t, double y);  /* u_k; advances Ts */
 """
 
@@ -65,7 +65,7 @@ typedef struct {{
     double s[CONTROLLER_{i}_NSTATE];
 }} controller_{i}_state;
 
-/* Initialise the state from the first measurement y0 = y_{i}(0) (SPEC section 3). */
+/* Initialise the state from the first measurement y0 = y_{i}(0) (docs/method.md §3). */
 void controller_{i}_init(controller_{i}_state *st, double y0);
 
 /* One sample: returns u_k from the current state and y = y_{i}(t_k), then advances the
@@ -133,7 +133,7 @@ static double H_term(const double *xh)
     return total;
 }}
 
-/* laws.dsc_init: xh(0), Pihat(0), nubar_j(0) = nu_j(0) in order j = 2..n (SPEC section 3) */
+/* laws.dsc_init: xh(0), Pihat(0), nubar_j(0) = nu_j(0) in order j = 2..n (docs/method.md §3) */
 static void law_init(double y0, double *state)
 {{
     double e, nu, Dp;
@@ -192,7 +192,7 @@ static double law_rhs(double y, const double *state, double *dstate)
 """
 
 _DOMINATION = """\
-/* gains of subsystem {i}: domination design of ref. [27] (SPEC section 6) */
+/* gains of subsystem {i}: domination design of ref. [27] (docs/method.md §6) */
 #define N {n}
 static const double L = {L};
 static const double A[N] = {a};

@@ -133,7 +133,7 @@ def interconnect_closed_loop(scenario: Scenario | str, controller: str | None = 
 
 def initial_state(scenario: Scenario | str, controller: str | None = None) -> np.ndarray:
     """``X(0)`` of :func:`interconnect_closed_loop`: plant ``x0``, then each controller's
-    ``init(y_i(0))`` (SPEC §3), with ``y_i(0) = phi_i(0) x_{i,1}(0)``."""
+    ``init(y_i(0))`` (docs/method.md §3), with ``y_i(0) = phi_i(0) x_{i,1}(0)``."""
     scenario, spec, ctrls = _parts(scenario, controller)
     plant = scenario.plant
     x0 = plant.x0

@@ -6,7 +6,7 @@
 
 State layout: the plant state is ``x = [x_1; ...; x_N]`` with ``x_i`` at
 ``offsets[i-1] : offsets[i-1] + n_i``. ``psi_{i,j}`` may use ``t``, every first state
-``x{l}_1``, its own states ``x{i}_{j}`` and its own input ``u{i}`` (SPEC §1).
+``x{l}_1``, its own states ``x{i}_{j}`` and its own input ``u{i}`` (docs/method.md §1).
 """
 
 from __future__ import annotations
@@ -44,7 +44,8 @@ def psi_hint(i: int, orders: tuple[int, ...]) -> Callable[[str], str | None]:
             if l != i:
                 return (
                     f"{name} is subsystem {l}'s state x_{{{l},{j}}}; interconnections pass only "
-                    f"through first states, so psi_{i} may use x{l}_1 but not {name} (SPEC §1)"
+                    f"through first states, so psi_{i} may use x{l}_1 but not {name} "
+                    "(docs/method.md §1)"
                 )
             return f"{name}: subsystem {i} has only {orders[i - 1]} states"
         m = _INPUT.match(name)

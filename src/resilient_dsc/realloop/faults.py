@@ -15,11 +15,10 @@ shapes (``t0`` = ``time``, ``w`` = ``width``, ``w = 0`` means an ideal jump):
   inside the dropout window.
 
 Faults are plain functions evaluated by the real-loop integrators (no expression parser, no
-eval). :func:`fault_bounds` gives the A3 quantities (SPEC §1) of the faulted sensitivity over a
-horizon for the checker in :mod:`resilient_dsc.design`: ``phi_lo``, ``phi_hi`` and the largest
-``|dphi/dt|``. An ideal jump (``width = 0``) has ``|dphi/dt| = inf`` at the jump: A3 is violated
-in the strict sense, and the bound says so.
-"""
+eval). :func:`fault_bounds` gives the A3 quantities (docs/method.md §1) of the faulted
+sensitivity over a horizon for the checker in :mod:`resilient_dsc.design`: ``phi_lo``,
+``phi_hi`` and the largest ``|dphi/dt|``. An ideal jump (``width = 0``) has ``|dphi/dt| = inf``
+at the jump: A3 is violated in the strict sense, and the bound says so."""
 
 from __future__ import annotations
 
@@ -169,7 +168,7 @@ FAULTS: dict[str, type] = {"step": StepFault, "ramp": RampFault, "dropout": Drop
 
 @dataclass(frozen=True)
 class SensitivityBounds:
-    """A3 quantities of one sensitivity over ``[0, horizon]`` (SPEC §1)."""
+    """A3 quantities of one sensitivity over ``[0, horizon]`` (docs/method.md §1)."""
 
     phi_lo: float  #: lower bound of phi_i(t)
     phi_hi: float  #: upper bound of phi_i(t)

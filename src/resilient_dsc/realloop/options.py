@@ -1,4 +1,4 @@
-"""Real-loop settings of a scenario: sample period, sensors, actuators, faults (issue 6).
+"""Real-loop settings of a scenario: sample period, sensors, actuators, faults.
 
 TOML layout (every table optional)::
 

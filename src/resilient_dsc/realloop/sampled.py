@@ -2,7 +2,7 @@
 
 At each sample ``t_k = k Ts`` the controller reads ``y_i(t_k)``, returns
 
-    u_k = law(state_k, y_k)                         (the value of (35) / SPEC §6 at t_k)
+    u_k = law(state_k, y_k)                         (the value of (35) / docs/method.md §6 at t_k)
 
 which the zero-order hold applies on ``[t_k, t_k + Ts)``, and then advances its own state
 (observer (3), filters (16), Pihat (26)) over one period by **one classical RK4 step** of the
@@ -40,7 +40,7 @@ class SampledController:
         Sample period, s.
 
     The first call of :meth:`step` initialises the state with ``controller.init(y0)``
-    (SPEC §3); :meth:`reset` forgets it.
+    (docs/method.md §3); :meth:`reset` forgets it.
     """
 
     def __init__(self, controller: LocalController, Ts: float):

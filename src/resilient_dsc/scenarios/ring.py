@@ -1,7 +1,8 @@
 """``pendulum_ring(N)``: Example 2's spring-coupled inverted pendulums, closed into a ring.
 
 Pendulum ``i`` (``x_{i,1} = theta_i``, ``x_{i,2} = dtheta_i/dt``) hangs from springs to its two
-neighbours ``i-1`` and ``i+1`` (indices mod N), with Example 2's physics (54)–(56) (SPEC §5):
+neighbours ``i-1`` and ``i+1`` (indices mod N), with Example 2's physics (54)–(56)
+(docs/method.md §5):
 
     psi_{i,1} = 0
     psi_{i,2} = (g/l_m) sin x_{i,1} + (c_{i-1}/m_i)(S_{i-1} - S_i) + (c_i/m_i)(S_{i+1} - S_i)
@@ -91,7 +92,7 @@ def pendulum_ring(
         )
         th = _f(theta[i])
         phi = f"1 + {_f(phi_amplitude)}*(sin(3*t + {th}) + sin(t + {th}))"
-        # parsed by the safe parser with exactly the names SPEC §1 lets psi_{i,2} use here
+        # parsed by the safe parser with exactly the names docs/method.md §1 lets psi_{i,2} use here
         # (built directly rather than via scenario_from_dict, whose per-subsystem variable
         # sets hold all N first states: O(N^2) for N = 10^4)
         model = SubsystemModel(

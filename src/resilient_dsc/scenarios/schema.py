@@ -1,4 +1,4 @@
-"""Scenario files: TOML data -> validated :class:`Scenario` (issue 2, "Scenario format").
+"""Scenario files: TOML data -> validated :class:`Scenario`.
 
 Every problem is reported as :class:`ScenarioError` with the text ``FILE: FIELD: what is
 wrong`` (fields 1-based, e.g. ``subsystems[2].controller.b``). Nothing in a file is executed:
@@ -33,7 +33,7 @@ _TOP_KEYS = {
     "solver",
     "sample_period",
     "sensor",
-    "actuator",  # real loop (issue 6, resilient_dsc.realloop)
+    "actuator",  # real loop (resilient_dsc.realloop)
 }
 _SOLVER_KEYS = {"method", "rtol", "atol", "max_step", "divergence_bound"}
 _METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
@@ -188,13 +188,13 @@ def scenario_from_dict(
         if len(x0) < 2:
             fail(
                 f"subsystems[{i}].x0",
-                f"order n_{i} = len(x0) = {len(x0)}; the method needs n_i >= 2 (SPEC §1)",
+                f"order n_{i} = len(x0) = {len(x0)}; the method needs n_i >= 2 (docs/method.md §1)",
             )
         orders.append(len(x0))
     orders_t = tuple(orders)
     specs = tuple(_subsystem(i, s, orders_t, constants, fail) for i, s in enumerate(subs, 1))
     solver = _solver(data.get("solver", {}), constants, fail)
-    from ..realloop.options import parse_realloop  # issue 6: sample period, devices, faults
+    from ..realloop.options import parse_realloop  # real loop: sample period, devices, faults
 
     realloop = parse_realloop(data, subs, fail)
     return Scenario(

@@ -65,7 +65,7 @@ class ClosedLoop:
         return int(np.searchsorted(self.ctrl_offsets, index, side="right"))
 
     def initial_state(self, t0: float = 0.0) -> np.ndarray:
-        """``X(0)``: plant x0 and each controller initialised from its own y_i(0) (SPEC §3)."""
+        """``X(0)``: plant x0, each controller initialised from its own y_i(0) (method §3)."""
         X = np.zeros(self.n_states)
         X[: self.plant.n_states] = self.plant.x0
         y = self.measurements(t0, X)

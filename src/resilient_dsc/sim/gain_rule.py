@@ -1,4 +1,4 @@
-"""The documented gain rule for the ``domination`` baseline (SPEC §6).
+"""The documented gain rule for the ``domination`` baseline (docs/method.md §6).
 
 The paper does not print the gains of ref. [27]. Rule: **L is the smallest value on
 :data:`L_GRID` for which the nominal loop (phi_i = 1, every subsystem under the domination

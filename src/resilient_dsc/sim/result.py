@@ -1,6 +1,6 @@
 """Simulation results as data: time, 1-based named signals, status, metrics.
 
-Signal names (SPEC: everything a user sees is 1-based):
+Signal names (docs/method.md: everything a user sees is 1-based):
 
 =================  =============================================
 ``x{i}_{j}``       plant state x_{i,j} of (1)
@@ -38,10 +38,10 @@ STATUS_MESSAGES: dict[str, str] = {
     "failed": "the integrator failed",
 }
 
-SETTLING_THRESHOLD = 0.02  #: |x_{i,1}| band for ``settling_time`` (issue 2)
+SETTLING_THRESHOLD = 0.02  #: |x_{i,1}| band for ``settling_time``
 ULTIMATE_WINDOW = 5.0  #: seconds at the end of the run for ``ultimate_bound``
 
-#: column groups in the CSV order required by the project (issue 2, item 6)
+#: column groups in the CSV order required by the project
 _COLUMN_GROUPS = ("x", "xhat", "nubar", "Pihat", "u", "y", "phi")
 
 
@@ -133,7 +133,7 @@ class SimulationResult:
 
     # ------------------------------------------------------------------ metrics
     def summary(self) -> list[dict[str, Any]]:
-        """Per-subsystem metrics (issue 2, item 6).
+        """Per-subsystem metrics.
 
         ``ultimate_bound``: max |x_{i,1}| over the last 5 s of the run;
         ``settling_time``: first time after which |x_{i,1}| stays <= 0.02 (``None`` if never);

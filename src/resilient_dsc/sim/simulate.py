@@ -25,7 +25,7 @@ BACKENDS = ("reference", "compiled")
 
 
 def resolve_gains(scenario: Scenario, controller: str | None) -> list[Gains]:
-    """Per-subsystem gains after the ``controller`` override (SPEC §6).
+    """Per-subsystem gains after the ``controller`` override (docs/method.md §6).
 
     ``proposed``/``nonadaptive`` need the subsystem's proposed gains (``nonadaptive`` sets
     rho = 0, Pihat = 0); ``domination`` keeps a subsystem's own domination gains or builds the

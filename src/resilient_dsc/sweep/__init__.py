@@ -1,4 +1,4 @@
-"""Sweeps: many simulations over a parameter grid, locally or on a Dask cluster (issue 5).
+"""Sweeps: many simulations over a parameter grid, locally or on a Dask cluster.
 
 ::
 

@@ -1,4 +1,4 @@
-"""Running tasks on Dask: a LocalCluster by default, or an existing scheduler (issue 5).
+"""Running tasks on Dask: a LocalCluster by default, or an existing scheduler.
 
 Failure handling:
 

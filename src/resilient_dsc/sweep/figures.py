@@ -1,4 +1,4 @@
-"""Robustness maps and stability boundaries from a sweep's results table (issue 5, item 5).
+"""Robustness maps and stability boundaries from a sweep's results table.
 
 A map cell is one (phi_amplitude, phi_frequency) grid point; it aggregates every run in it
 (the Monte Carlo samples and any other grid axis) by the **worst case**: the largest

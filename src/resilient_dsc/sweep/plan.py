@@ -1,4 +1,4 @@
-"""Driver side: spec -> base scenario, run settings and the list of runs (issue 5).
+"""Driver side: spec -> base scenario, run settings and the list of runs.
 
 Everything that can refuse the input happens here, before any worker starts: the scenario
 is loaded, every gain combination is built once, the domination L is chosen once.

@@ -1,4 +1,4 @@
-"""Sweep specification: TOML data -> validated, frozen :class:`SweepSpec` (issue 5, item 1).
+"""Sweep specification: TOML data -> validated, frozen :class:`SweepSpec`.
 
 A spec names a scenario, the controllers to compare, run settings, a full-factorial
 ``[grid]`` and an optional Monte Carlo ``[random]`` table drawn on top of every grid point::
@@ -105,7 +105,7 @@ class RandomAxis:
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """A validated sweep (issue 5): what to run, over which axes, with which settings."""
+    """A validated sweep: what to run, over which axes, with which settings."""
 
     name: str
     scenario: str  #: shipped name or path of a scenario ``.toml``

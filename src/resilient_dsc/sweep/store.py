@@ -1,4 +1,4 @@
-"""Incremental, atomic Parquet results: ``DIR/results.parquet/part-NNNNNN.parquet`` (issue 5).
+"""Incremental, atomic Parquet results: ``DIR/results.parquet/part-NNNNNN.parquet``.
 
 The driver writes each finished task's rows as one new part file: first to a hidden
 ``.part-NNNNNN.parquet.tmp`` (ignored by readers and by ``pyarrow.dataset``), flushed to

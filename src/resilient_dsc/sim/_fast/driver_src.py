@@ -121,7 +121,7 @@ def _rhs_call(t, X, dX, S, u, phi):
 
 @_jit
 def _initial_state(t0, x0, S, X):
-    """X(0): plant x0, controllers initialised from their own y_i(0) (SPEC §3)."""
+    """X(0): plant x0, controllers initialised from their own y_i(0) (docs/method.md §3)."""
     si = S[6]
     CP = S[7]
     N = si.shape[0]
