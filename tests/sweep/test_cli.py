@@ -19,8 +19,7 @@ def no_cluster(monkeypatch):
         calls.append(args)
         raise AssertionError("a cluster was started for a bad spec")
 
-    monkeypatch.setattr(api, "local_cluster", refuse)
-    monkeypatch.setattr(api, "connect", refuse)
+    monkeypatch.setattr(api, "open_client", refuse)
     return calls
 
 

@@ -7,7 +7,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from ._args import positive_int
+from ._args import add_cluster_arguments, cluster_options
 
 NAME = "sweep"
 HELP = "run a sweep spec (TOML) on a local Dask cluster or a scheduler; resumable"
@@ -22,65 +22,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         required=True,
         help="output folder (results.parquet/, sweep.json, figures); rerun to resume",
     )
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="existing dask.distributed scheduler, e.g. tcp://127.0.0.1:8786 "
-        "(default: a LocalCluster on this machine)",
-    )
-    p.add_argument(
-        "--workers",
-        type=positive_int,
-        default=2,
-        help="LocalCluster worker processes, 1 thread each (default 2)",
-    )
+    add_cluster_arguments(p)
     p.add_argument(
         "--retry-failed",
         action="store_true",
         help="rerun exactly the failed rows of --out (their new rows replace them); the spec "
         "may then change method, rtol, atol, max_step, max_nfev",
     )
-    p.add_argument(
-        "--dashboard",
-        action="store_true",
-        help="start the LocalCluster's Dask dashboard on 127.0.0.1 (URL on stderr; default off)",
-    )
-    tls = p.add_argument_group(
-        "TLS (for --scheduler tls://HOST:PORT; default: Dask's distributed.comm.tls config)"
-    )
-    tls.add_argument("--tls-ca-file", metavar="PEM", help="CA certificate of the cluster")
-    tls.add_argument("--tls-cert", metavar="PEM", help="this client's certificate")
-    tls.add_argument("--tls-key", metavar="PEM", help="this client's private key")
     p.add_argument("--no-plots", action="store_true", help="skip the maps and boundary figure")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..errors import InputError
     from ..sweep import sweep
     from ..sweep.store import read_meta
 
-    if args.scheduler is not None and not args.scheduler.startswith(
-        ("tcp://", "tls://", "inproc://", "ucx://")
-    ):
-        raise InputError(
-            f"--scheduler: expected an address like tcp://host:port, got {args.scheduler!r}"
-        )
-    from ..sweep.execute import tls_security
-
-    security = tls_security(args.tls_ca_file, args.tls_cert, args.tls_key)
-    if security is not None and not (args.scheduler or "").startswith("tls://"):
-        raise InputError("--tls-ca-file: the TLS flags need --scheduler tls://HOST:PORT")
-    if args.dashboard and args.scheduler is not None:
-        raise InputError("--dashboard: only for the LocalCluster (no --scheduler)")
+    cluster = cluster_options(args)
     table = sweep(
         args.spec,
         retry_failed=args.retry_failed,
-        dashboard=args.dashboard,
-        security=security,
         out=args.out,
-        scheduler=args.scheduler,
         workers=args.workers,
+        **cluster,
         progress=not args.quiet,
         plots=not args.no_plots,
     )

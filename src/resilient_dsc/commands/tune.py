@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._args import positive_int
+from ._args import add_cluster_arguments, cluster_options, positive_int
 
 NAME = "tune"
 HELP = "tune controller gains over an uncertainty set (Optuna); validate; write tuned.toml"
@@ -21,18 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         required=True,
         help="output folder (study.journal, report.md/json, figures, tuned.toml); rerun to resume",
     )
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="existing dask.distributed scheduler, e.g. tcp://127.0.0.1:8786 "
-        "(default: a LocalCluster on this machine)",
-    )
-    p.add_argument(
-        "--workers",
-        type=positive_int,
-        default=2,
-        help="LocalCluster worker processes, 1 thread each (default 2)",
-    )
+    add_cluster_arguments(p)
     p.add_argument(
         "--in-process",
         action="store_true",
@@ -54,20 +43,15 @@ def main(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..tune import load_tune_spec, tune
 
-    if args.scheduler is not None and not args.scheduler.startswith(
-        ("tcp://", "tls://", "inproc://", "ucx://")
-    ):
-        raise InputError(
-            f"--scheduler: expected an address like tcp://host:port, got {args.scheduler!r}"
-        )
-    if args.scheduler is not None and args.in_process:
-        raise InputError("--in-process: cannot be combined with --scheduler")
+    cluster = cluster_options(args)
+    if args.in_process and (args.scheduler is not None or args.dashboard):
+        raise InputError("--in-process: cannot be combined with --scheduler or --dashboard")
     spec = load_tune_spec(args.spec)
     res = tune(
         spec,
         out=args.out,
-        scheduler=args.scheduler,
         workers=None if args.in_process or args.scheduler else args.workers,
+        **cluster,
         trials=args.trials,
         retry_failed=args.retry_failed,
         progress=not args.quiet,

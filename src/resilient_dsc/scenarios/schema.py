@@ -133,7 +133,14 @@ class Scenario:
 def load_toml(path: str | Path) -> Scenario:
     """Read and validate a scenario file."""
     path = Path(path)
+    return scenario_from_dict(read_toml_file(path), source=str(path), default_name=path.stem)
+
+
+def read_toml_file(path: str | Path) -> dict:
+    """The TOML data of a user file (scenario, sweep or tuning spec); every problem is a
+    one-line :class:`ScenarioError` (``FILE: file|toml: what is wrong``)."""
     src = str(path)
+    path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -146,7 +153,7 @@ def load_toml(path: str | Path) -> Scenario:
         raise ScenarioError(src, "toml", f"not valid TOML: {exc}") from None
     except RecursionError:  # tomllib recurses into nested arrays/inline tables
         raise ScenarioError(src, "toml", "arrays or tables nested too deeply") from None
-    return scenario_from_dict(data, source=src, default_name=path.stem)
+    return data
 
 
 def scenario_from_dict(

@@ -14,10 +14,9 @@ import pyarrow as pa
 from ..errors import InputError
 from . import store
 from .execute import (
-    connect,
     default_batch_size,
-    local_cluster,
     n_workers_of,
+    open_client,
     run_units,
     warm_up,
 )
@@ -231,7 +230,7 @@ def sweep(
             writer.write(rows)
             bar.update(len(rows), sum(r["status"] == "failed" for r in rows))
 
-        with _client(client, scheduler, workers, dashboard, security, progress) as c:
+        with open_client(client, scheduler, workers, dashboard=dashboard, security=security) as c:
             n_workers = max(1, n_workers_of(c))
             backend = plan.settings.backend
             size = spec.batch_size or default_batch_size(len(todo), n_workers, backend)
@@ -301,20 +300,6 @@ def spread(units: list) -> list:
     out = list(units)
     random.Random(0).shuffle(out)
     return out
-
-
-def _client(client, scheduler, workers, dashboard=False, security=None, progress=True):
-    import contextlib
-
-    if client is not None:
-        return contextlib.nullcontext(client)
-    if scheduler is not None:
-        return connect(scheduler, security=security)
-
-    def show(url):
-        print(f"sweep: Dask dashboard at {url}", file=sys.stderr)
-
-    return local_cluster(workers, dashboard=dashboard, on_dashboard=show)
 
 
 def _now() -> str:

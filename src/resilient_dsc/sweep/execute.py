@@ -184,6 +184,37 @@ def warm_up(client, task_fn: Callable, ref: ScenarioRef, settings: RunSettings, 
     wait(futures, timeout=600)
 
 
+def open_client(
+    client=None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    *,
+    dashboard: bool = False,
+    security=None,
+    label: str = "sweep",
+):
+    """The client a many-run job uses (context manager), in this order of precedence.
+
+    ``client`` as given (not closed here); else a client of ``scheduler`` (:func:`connect`,
+    TLS through ``security``); else a loopback LocalCluster of ``workers`` processes
+    (:func:`local_cluster`, the dashboard only with ``dashboard=True``, its URL on stderr);
+    else (``workers`` None or 0) no Dask at all: the context yields None.
+    """
+    import sys
+
+    if client is not None:
+        return contextlib.nullcontext(client)
+    if scheduler is not None:
+        return connect(scheduler, security=security)
+    if not workers:
+        return contextlib.nullcontext(None)
+
+    def show(url: str) -> None:
+        print(f"{label}: Dask dashboard at {url}", file=sys.stderr)
+
+    return local_cluster(int(workers), dashboard=dashboard, on_dashboard=show)
+
+
 def n_workers_of(client, default: int = 1) -> int:
     """Workers known to the scheduler (``default`` if it cannot be asked)."""
     try:

@@ -31,14 +31,13 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ..scenarios.schema import CONTROLLER_TYPES, one_line
+from ..scenarios.schema import CONTROLLER_TYPES, one_line, read_toml_file
 
 #: plain axes: name -> one-line meaning (used in messages and docs)
 AXES: dict[str, str] = {
@@ -153,18 +152,7 @@ def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a sweep spec file (TOML)."""
     path = Path(path)
     src = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{src}: file: no such file") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:  # ValueError: a NUL in the name
-        raise InputError(f"{src}: file: cannot be read: {exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{src}: toml: not valid TOML: {exc}") from None
-    except RecursionError:  # tomllib recurses into nested arrays/inline tables
-        raise InputError(f"{src}: toml: arrays or tables nested too deeply") from None
+    data = read_toml_file(path)
     spec = spec_from_dict(data, source=src, default_name=path.stem)
     return _relative_scenario(spec, path)
 

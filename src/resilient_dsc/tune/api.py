@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import sys
@@ -14,6 +13,7 @@ from typing import Any
 
 from ..control import GainError
 from ..errors import InputError
+from ..sweep.execute import open_client
 from ..sweep.run import load_base
 from . import study as st
 from .evaluate import make_setup, run_jobs
@@ -46,20 +46,6 @@ def as_spec(spec: TuneSpec | Mapping | str | Path) -> TuneSpec:
     return load_tune_spec(spec)
 
 
-def _client(client, scheduler, workers):
-    if client is not None:
-        return contextlib.nullcontext(client)
-    if scheduler is not None:
-        from ..sweep.execute import connect
-
-        return connect(scheduler)
-    if workers:
-        from ..sweep.execute import local_cluster
-
-        return local_cluster(int(workers))
-    return contextlib.nullcontext(None)
-
-
 def tune(
     spec: TuneSpec | Mapping | str | Path,
     *,
@@ -67,6 +53,8 @@ def tune(
     client=None,
     scheduler: str | None = None,
     workers: int | None = None,
+    dashboard: bool = False,
+    security=None,
     trials: int | None = None,
     retry_failed: bool = False,
     progress: bool = True,
@@ -83,6 +71,9 @@ def tune(
     scheduler : address of a Dask scheduler (used when ``client`` is None)
     workers : start a LocalCluster of this many single-threaded workers (when neither
         ``client`` nor ``scheduler``); None: no Dask, one compiled batch over all cores
+    dashboard : the LocalCluster's Dask dashboard on 127.0.0.1 (URL on stderr; default off)
+    security : a ``distributed.security.Security`` for a ``tls://`` scheduler
+        (:func:`resilient_dsc.sweep.execute.tls_security`); None: Dask's configuration
     trials : override ``spec.trials`` (more trials continue the same study)
     retry_failed : rerun the failed trials (evaluation errors, integrator failures) first
     progress : a tqdm bar on stderr (trials done / total, best so far, ETA)
@@ -132,7 +123,9 @@ def tune(
 
     started = time.perf_counter()
     done0 = len(st.counted(study))
-    with _client(client, scheduler, workers) as cl:
+    with open_client(
+        client, scheduler, workers, dashboard=dashboard, security=security, label="tune"
+    ) as cl:
         n_workers = _n_workers(cl)
         bar = _bar(spec, study, progress)
         try:

@@ -39,14 +39,13 @@ import hashlib
 import json
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ..scenarios.schema import CONTROLLER_TYPES, one_line
+from ..scenarios.schema import CONTROLLER_TYPES, one_line, read_toml_file
 from ..sweep.spec import AXES, GAIN_FIELDS, RandomAxis, spec_from_dict
 
 #: per-run metrics an objective or constraint may name (max over subsystems)
@@ -169,18 +168,7 @@ def load_tune_spec(path: str | Path) -> TuneSpec:
     """Read and validate a tuning spec file (TOML); a relative scenario path is relative to it."""
     path = Path(path)
     src = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{src}: file: no such file") from None
-    except (OSError, UnicodeDecodeError, ValueError) as exc:  # ValueError: a NUL in the name
-        raise InputError(f"{src}: file: cannot be read: {exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{src}: toml: not valid TOML: {exc}") from None
-    except RecursionError:  # tomllib recurses into nested arrays/inline tables
-        raise InputError(f"{src}: toml: arrays or tables nested too deeply") from None
+    data = read_toml_file(path)
     spec = tune_spec_from_dict(data, source=src, default_name=path.stem)
     from ..scenarios.registry import SHIPPED
 
