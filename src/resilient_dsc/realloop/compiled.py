@@ -233,7 +233,7 @@ def check_compiled(scenario_source: str, method: str) -> None:
 # ----------------------------------------------------------------------------- continuous time
 #: a continuous run stops as "failed" (stalled) when, for STALL_PIECES pieces in a row, its
 #: pace projects more than STALL_NFEV further right-hand-side calls to the horizon
-STALL_NFEV = 1e7
+STALL_NFEV = 3e6
 STALL_PIECES = 2
 #: where a stalled explicit run continues (the compiled stiff integrator)
 STIFF_METHOD = "ROS34PW2"
