@@ -24,7 +24,7 @@ def test_sampled_saturation_holds_exactly_and_is_active():
 
 def test_continuous_saturation_holds_and_changes_the_run():
     free = simulate("example2", backend="reference", horizon=1.0)
-    sat = simulate("example2", horizon=1.0, u_max=5.0)
+    sat = simulate("example2", backend="reference", horizon=1.0, u_max=5.0)
     assert sat.ok and sat.stats["backend"] == "reference"
     assert np.abs(sat["u1"]).max() <= 5.0 < np.abs(free["u1"]).max()
     assert np.abs(sat["ucmd1"]).max() > 5.0
