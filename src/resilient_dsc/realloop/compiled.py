@@ -238,6 +238,9 @@ STALL_PIECES = 2
 #: where a stalled explicit run continues (the compiled stiff integrator)
 STIFF_METHOD = "ROS34PW2"
 PIECE_WALL_S = 0.2
+#: right-hand-side budget of a continuous device run when the caller gives none: a piece whose
+#: step size collapses inside it (a stiff crawl) must still end, with the budget named
+DEVICE_MAX_NFEV = 10_000_000
 
 
 def integrate_device_compiled(
@@ -264,6 +267,8 @@ def integrate_device_compiled(
     )
     from ..sim.result import SETTLING_THRESHOLD, ULTIMATE_WINDOW
 
+    if opts.max_nfev is None:
+        opts = replace(opts, max_nfev=DEVICE_MAX_NFEV)
     args = driver_args(opts)
     plant = loop.plant if plant is None else plant
     prep = _prepared(plant, [c.gains for c in loop.controllers], umax_vector(spec))
