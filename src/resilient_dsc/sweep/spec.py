@@ -198,15 +198,15 @@ def spec_from_dict(
     controllers = _controllers(data.get("controllers", list(CONTROLLER_TYPES)), fail)
     horizon = data.get("horizon")
     if horizon is not None:
-        horizon = _positive(horizon, "horizon", fail)
+        horizon = positive_field(horizon, "horizon", fail)
     output_step = data.get("output_step")
     if output_step is not None:
-        output_step = _positive(output_step, "output_step", fail)
+        output_step = positive_field(output_step, "output_step", fail)
         if horizon is not None and output_step > horizon:
             fail("output_step", f"must be <= horizon = {horizon}, got {output_step}")
     if "stable_bound" not in data:
         fail("stable_bound", "missing: a run is 'stable' if ultimate_bound < stable_bound")
-    stable_bound = _positive(data["stable_bound"], "stable_bound", fail)
+    stable_bound = positive_field(data["stable_bound"], "stable_bound", fail)
     backend = data.get("backend", "auto")
     if backend not in BACKEND_CHOICES:
         fail("backend", f"must be one of {', '.join(BACKEND_CHOICES)}, got {backend!r}")
@@ -217,8 +217,8 @@ def spec_from_dict(
         solver["method"] = data["method"]
     for key in ("rtol", "atol", "max_step"):
         if key in data:
-            solver[key] = _positive(data[key], key, fail)
-    divergence_bound = _positive(data.get("divergence_bound", 1e6), "divergence_bound", fail)
+            solver[key] = positive_field(data[key], key, fail)
+    divergence_bound = positive_field(data.get("divergence_bound", 1e6), "divergence_bound", fail)
     max_nfev = data.get("max_nfev")
     if max_nfev is not None:
         max_nfev = _count(max_nfev, "max_nfev", fail, lo=1)
@@ -298,7 +298,8 @@ def _controllers(value, fail) -> tuple[str, ...]:
     return tuple(value)
 
 
-def _number(value, fld: str, fail) -> float:
+def number_field(value, fld: str, fail) -> float:
+    """A finite number (bools refused); ``fail(fld, message)`` otherwise (also for tune specs)."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         fail(fld, f"expected a number, got {value!r}")
     try:
@@ -310,8 +311,9 @@ def _number(value, fld: str, fail) -> float:
     return v
 
 
-def _positive(value, fld: str, fail) -> float:
-    v = _number(value, fld, fail)
+def positive_field(value, fld: str, fail) -> float:
+    """A finite number > 0; ``fail(fld, message)`` otherwise."""
+    v = number_field(value, fld, fail)
     if not v > 0:
         fail(fld, f"must be > 0, got {v}")
     return v
@@ -373,12 +375,12 @@ def _grid_axis(name: str, table, fail) -> GridAxis:
         raw = table["values"]
         if not isinstance(raw, list) or not raw:
             fail(f"{fld}.values", "must be a non-empty list of numbers")
-        values = tuple(_number(v, f"{fld}.values[{j}]", fail) for j, v in enumerate(raw, 1))
+        values = tuple(number_field(v, f"{fld}.values[{j}]", fail) for j, v in enumerate(raw, 1))
         if len(set(values)) != len(values):
             fail(f"{fld}.values", f"lists a value twice: {list(values)}")
     elif keys in ({"start", "stop", "num"}, {"start", "stop", "num", "scale"}):
-        start = _number(table["start"], f"{fld}.start", fail)
-        stop = _number(table["stop"], f"{fld}.stop", fail)
+        start = number_field(table["start"], f"{fld}.start", fail)
+        stop = number_field(table["stop"], f"{fld}.stop", fail)
         num = _count(table["num"], f"{fld}.num", fail, lo=1)
         if num > MAX_RUNS:  # checked before numpy allocates num values
             fail(f"{fld}.num", f"{num} values exceed the limit of {MAX_RUNS} runs")
@@ -427,8 +429,8 @@ def _random_axis(name: str, table, fail) -> RandomAxis:
         fail(fld, f"unknown distribution {dist!r} (known: uniform, loguniform)")
     if not isinstance(bounds, list) or len(bounds) != 2:
         fail(f"{fld}.{dist}", f"must be [low, high], got {bounds!r}")
-    low = _number(bounds[0], f"{fld}.{dist}[1]", fail)
-    high = _number(bounds[1], f"{fld}.{dist}[2]", fail)
+    low = number_field(bounds[0], f"{fld}.{dist}[1]", fail)
+    high = number_field(bounds[1], f"{fld}.{dist}[2]", fail)
     if not high > low:
         fail(f"{fld}.{dist}", f"needs low < high, got [{low}, {high}]")
     if dist == "loguniform" and not low > 0:

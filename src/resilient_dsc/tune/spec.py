@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import re
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
@@ -46,7 +45,14 @@ from typing import Any
 
 from ..errors import InputError
 from ..scenarios.schema import CONTROLLER_TYPES, one_line, read_toml_file
-from ..sweep.spec import AXES, GAIN_FIELDS, RandomAxis, spec_from_dict
+from ..sweep.spec import (
+    AXES,
+    GAIN_FIELDS,
+    RandomAxis,
+    number_field,
+    positive_field,
+    spec_from_dict,
+)
 
 #: per-run metrics an objective or constraint may name (max over subsystems)
 METRICS: dict[str, str] = {
@@ -210,7 +216,7 @@ def tune_spec_from_dict(
         fail("controller", f"must be one of {', '.join(CONTROLLER_TYPES)}, got {controller!r}")
     horizon = data.get("horizon")
     if horizon is not None:
-        horizon = _positive(horizon, "horizon", fail)
+        horizon = positive_field(horizon, "horizon", fail)
         if horizon <= 5.0:
             fail("horizon", f"must exceed the 5 s ultimate-bound window, got {horizon}")
     trials = _count(data.get("trials"), "trials", fail, lo=1, hi=MAX_TRIALS)
@@ -309,8 +315,8 @@ def _free(value, controller: str, fail) -> tuple[tuple[FreeGain, ...], bool]:
         for k in ("low", "high"):
             if k not in bounds:
                 fail(f"{fld}.{k}", "missing")
-        low = _number(bounds["low"], f"{fld}.low", fail)
-        high = _number(bounds["high"], f"{fld}.high", fail)
+        low = number_field(bounds["low"], f"{fld}.low", fail)
+        high = number_field(bounds["high"], f"{fld}.high", fail)
         log = bounds.get("log", False)
         if not isinstance(log, bool):
             fail(f"{fld}.log", f"must be true or false, got {log!r}")
@@ -371,7 +377,7 @@ def _objective(value, fail):
         minimize, pareto = tuple((m, 1.0) for m in raw), True
     elif isinstance(raw, Mapping) and raw:
         minimize = tuple(
-            (str(m), _positive(w, f"objective.minimize.{m}", fail)) for m, w in raw.items()
+            (str(m), positive_field(w, f"objective.minimize.{m}", fail)) for m, w in raw.items()
         )
     else:
         fail(
@@ -405,10 +411,10 @@ def _constraints(value, fail):
         fail(f"constraints.{extra[0]}", "unknown key (known: stable_bound, max_abs_u)")
     if "stable_bound" not in table:
         fail("constraints.stable_bound", "missing: every training run must end below it")
-    sb = _positive(table["stable_bound"], "constraints.stable_bound", fail)
+    sb = positive_field(table["stable_bound"], "constraints.stable_bound", fail)
     mu = table.get("max_abs_u")
     if mu is not None:
-        mu = _positive(mu, "constraints.max_abs_u", fail)
+        mu = positive_field(mu, "constraints.max_abs_u", fail)
     return sb, mu
 
 
@@ -438,37 +444,18 @@ def _solver(table: Mapping, prefix: str, fail) -> Solver:
         fail(f"{prefix}method", f"must be one of {', '.join(_METHODS)}, got {method!r}")
     rtol = table.get("rtol")
     atol = table.get("atol")
-    rtol = None if rtol is None else _positive(rtol, f"{prefix}rtol", fail)
-    atol = None if atol is None else _positive(atol, f"{prefix}atol", fail)
+    rtol = None if rtol is None else positive_field(rtol, f"{prefix}rtol", fail)
+    atol = None if atol is None else positive_field(atol, f"{prefix}atol", fail)
     max_nfev = table.get("max_nfev")
     if max_nfev is not None:
         max_nfev = _count(max_nfev, f"{prefix}max_nfev", fail, lo=1)
     bound = table.get("divergence_bound")
     if bound is not None:
-        bound = _positive(bound, f"{prefix}divergence_bound", fail)
+        bound = positive_field(bound, f"{prefix}divergence_bound", fail)
     return Solver(method, rtol, atol, max_nfev, bound)
 
 
 # ----------------------------------------------------------------------------- scalars
-def _number(value, fld: str, fail) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        fail(fld, f"expected a number, got {value!r}")
-    try:
-        v = float(value)
-    except OverflowError:  # an integer beyond the float range (TOML allows any length)
-        fail(fld, f"must be finite, got an integer of {len(str(abs(value)))} digits")
-    if not math.isfinite(v):
-        fail(fld, f"must be finite, got {v}")
-    return v
-
-
-def _positive(value, fld: str, fail) -> float:
-    v = _number(value, fld, fail)
-    if not v > 0:
-        fail(fld, f"must be > 0, got {v}")
-    return v
-
-
 def _count(value, fld: str, fail, *, lo: int, hi: int | None = None) -> int:
     if value is None:
         fail(fld, "missing: an integer")
