@@ -70,7 +70,10 @@ def test_faults_sampled_agree(name):
 @pytest.mark.slow  # each fault shape is a new compiled module (minutes on a busy machine)
 @pytest.mark.parametrize("name", ["step_width", "ramp", "dropout"])
 def test_faults_continuous_agree(name):
-    sc = scenario_with("example2", sub1={"fault": FAULTS[name]})
+    # edges off the 0.01 s output grid: at an edge itself the two paths may sit on either side
+    # of the jump (the expression's t - (t0 + k P + d) and fmod round differently)
+    fault = dict(FAULTS[name], time=FAULTS[name]["time"] + 5e-4)
+    sc = scenario_with("example2", sub1={"fault": fault})
     ref, fast = _pair(sc, horizon=0.3, rtol=1e-9, atol=1e-11)
     assert ref.ok and fast.ok
     names = [k for k in ref.signals if k.startswith(("x", "phi", "y"))]
@@ -108,3 +111,42 @@ def test_exact_double_integrator_on_compiled_path():
 def test_auto_backend_note_for_unsupported_method():
     r = simulate("example2", horizon=0.05, sample_period=0.005, method="Radau")
     assert "backend_note" in r.info and "Radau" in r.info["backend_note"]
+
+
+def test_a_stiff_crawl_while_diverging_reads_diverged(monkeypatch):
+    """Example 1 with u_max = 50 turns stiff as it diverges: the run ends at the default RHS
+    budget (lowered here) with the growth that makes it a divergence, and the stiff mode."""
+    from resilient_dsc.realloop import compiled
+
+    monkeypatch.setattr(compiled, "DEVICE_MAX_NFEV", 1_500_000)
+    r = simulate("example1", horizon=4.0, u_max=50.0, backend="compiled", rtol=1e-8, atol=1e-10)
+    assert r.status == "diverged", r.message
+    assert r.message.startswith("diverged: subsystem 1, signal ")
+    assert "grew" in r.message and "-fold since t = " in r.message
+    assert "the loop became stiff" in r.message and "budget of 2e+06 calls" in r.message
+    assert 2.0 < r.t[-1] < 3.0  # the last row is the state where it stopped
+
+
+def test_stall_verdict_needs_growth():
+    """The criterion alone: the same stalled state reads "diverged" only when the largest state
+    grew GROWTH_FACTOR-fold within GROWTH_WINDOW seconds (else "failed")."""
+    from resilient_dsc.realloop import compiled
+    from resilient_dsc.scenarios import load_scenario
+    from resilient_dsc.sim.closed_loop import ClosedLoop
+    from resilient_dsc.sim.simulate import make_controller, resolve_gains
+
+    sc = load_scenario("example1")
+    gains = resolve_gains(sc, None)
+    loop = ClosedLoop(sc.plant, [make_controller(g) for g in gains])
+    prep = compiled._prepared(sc.plant, gains, np.full(sc.N, 50.0))
+    mod = prep.plant.module
+    Y = mod.initial_state(prep.S, prep.x0, 0.0)
+    Y[0] = 5e3
+    T = np.array([0.0, 1.0, 2.0])
+    flat = np.tile(Y, (3, 1))
+    status, failure = compiled._stall_failure(loop, prep, mod, Y, (2.5, 1e-8, 1e9), 20.0, T, flat)
+    assert status == "failed" and "the integrator stalled" in failure["cause"]
+    small = flat / 100.0
+    status, failure = compiled._stall_failure(loop, prep, mod, Y, (2.5, 1e-8, 1e9), 20.0, T, small)
+    assert status == "diverged" and failure["index"] == 0 and failure["value"] == 5e3
+    assert "grew 100-fold since t = 1 s" in failure["cause"]

@@ -102,3 +102,15 @@ def test_ring_metrics_only_run():
     assert out["status"] == "ok"
     assert len(out["subsystems"]) == 200
     assert all(math.isfinite(s["iae_x1"]) for s in out["subsystems"])
+
+
+def test_trees_are_what_the_parser_makes_of_the_texts():
+    """The ring builds its trees directly (fast for N = 10^4): they equal the parsed texts."""
+    from resilient_dsc.scenarios.expr import parse
+
+    sc = pendulum_ring(5, seed=3, phi_amplitude=0.3)
+    for i, spec in enumerate(sc.subsystems, 1):
+        left, right = (i - 2) % 5 + 1, i % 5 + 1
+        names = frozenset({f"x{i}_1", f"x{left}_1", f"x{right}_1"})
+        assert spec.model.psi[1] == parse(spec.psi_text[1], names)
+        assert spec.model.sensitivity == parse(spec.sensitivity_text, frozenset({"t"}))

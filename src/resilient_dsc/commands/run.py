@@ -18,7 +18,7 @@ from ..errors import InputError
 from ..report import summary_table
 from ..scenarios import load_scenario
 from ..sim import simulate
-from ..sim.reference import METHODS
+from ..sim.reference import COMPILED_ONLY_METHODS, METHODS
 from ._args import positive
 
 NAME = "run"
@@ -59,7 +59,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="auto",
         help=f"trajectory file format (auto: Parquet above {CSV_VALUES:,} values)",
     )
-    p.add_argument("--method", choices=tuple(METHODS), help="integrator (default DOP853)")
+    p.add_argument(
+        "--method",
+        choices=(*METHODS, *COMPILED_ONLY_METHODS),
+        help="integrator (default: chosen automatically, see stats.choice in summary.json; "
+        "ROS34PW2 runs on the compiled backend only)",
+    )
     p.add_argument("--rtol", type=positive, help="relative tolerance (default 1e-11)")
     p.add_argument("--atol", type=positive, help="absolute tolerance (default 1e-13)")
     p.add_argument("--max-step", type=positive, help="largest integrator step (s)")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -22,10 +23,16 @@ def hurwitz_roots(b) -> np.ndarray:
     return np.roots(np.concatenate([[1.0], np.asarray(b, dtype=float)]))
 
 
+@lru_cache(maxsize=1024)
+def _unstable_roots(b: tuple[float, ...]) -> tuple[complex, ...]:
+    """Roots with Re >= 0 of the polynomial of ``b`` (cached: a ring of 10^4 subsystems
+    shares a handful of gain vectors)."""
+    return tuple(complex(r) for r in hurwitz_roots(b) if r.real >= 0)
+
+
 def require_hurwitz(b, name: str = "b") -> None:
     """Raise :class:`GainError` unless every root of the polynomial of ``b`` has Re < 0 (§2)."""
-    roots = hurwitz_roots(b)
-    bad = [r for r in roots if r.real >= 0]
+    bad = list(_unstable_roots(tuple(float(v) for v in b)))
     if bad:
         r = max(bad, key=lambda z: z.real)
         raise GainError(

@@ -86,11 +86,11 @@ class Plant:
     def N(self) -> int:
         return len(self.subsystems)
 
-    @property
+    @cached_property
     def orders(self) -> tuple[int, ...]:
         return tuple(s.n for s in self.subsystems)
 
-    @property
+    @cached_property
     def offsets(self) -> tuple[int, ...]:
         """Start of x_i in the plant state, and the total size last (length N + 1)."""
         return tuple(int(v) for v in np.concatenate([[0], np.cumsum(self.orders)]))

@@ -267,7 +267,8 @@ def integrate_device_compiled(
     )
     from ..sim.result import SETTLING_THRESHOLD, ULTIMATE_WINDOW
 
-    if opts.max_nfev is None:
+    default_budget = opts.max_nfev is None
+    if default_budget:
         opts = replace(opts, max_nfev=DEVICE_MAX_NFEV)
     args = driver_args(opts)
     plant = loop.plant if plant is None else plant
@@ -341,9 +342,18 @@ def integrate_device_compiled(
     )
     status = STATUS_CODES[code][0]
     failure = failure_dict(code, C[7], C[8], C[9], opts)
+    budget_spent = stall is None and code == 4 and default_budget
+    if budget_spent:
+        # the step size collapsed inside one piece: the same diagnosis as a stall
+        h = float(C[1])
+        stall = (float(C[0]), h, float(C[2]) / max(1.0, float(C[3])) * (t_end - float(C[0])) / h)
+        rows = rows - 1 if rows > 0 and rec[0][rows - 1] == C[0] else rows
     if stall is not None:
-        status = "failed"
-        failure = _stall_failure(loop, prep, mod, Y, stall, t_end)
+        status, failure = _stall_failure(
+            loop, prep, mod, Y, stall, t_end, rec[0][:rows], rec[1][:rows]
+        )
+        if budget_spent:
+            failure["cause"] += f"; stopped after the budget of {DEVICE_MAX_NFEV:.0e} calls"
     stats = {
         "backend": "compiled",
         "loop": "continuous",
@@ -406,9 +416,19 @@ def _row_at(mod, S, t: float, Y: np.ndarray, N: int) -> dict:
     return {"u": u, "phi": phi, "y": np.array([phi[i] * Y[si[i, 1]] for i in range(N)])}
 
 
-def _stall_failure(loop, prep, mod, Y, stall, t_end) -> dict:
-    """The failure record of a stalled run: the fastest mode of the loop's Jacobian (finite
-    differences of the compiled right-hand side) names the state that forces the tiny steps."""
+#: a stalled run is called "diverged" when its largest state grew at least GROWTH_FACTOR-fold
+#: over the last GROWTH_WINDOW seconds to at least GROWTH_MIN (else "failed")
+GROWTH_FACTOR = 10.0
+GROWTH_WINDOW = 1.0
+GROWTH_MIN = 1e3
+
+
+def _stall_failure(loop, prep, mod, Y, stall, t_end, T, X) -> tuple[str, dict]:
+    """Status and failure record of a stalled run: the fastest mode of the loop's Jacobian
+    (finite differences of the compiled right-hand side) names the state that forces the
+    tiny steps; ``T``, ``X`` (the rows recorded so far) tell a loop that stalls *while
+    diverging* (its largest state grew :data:`GROWTH_FACTOR`-fold within
+    :data:`GROWTH_WINDOW` s), which is reported as ``"diverged"``."""
     t, h, projected = stall
     n = Y.size
     N = loop.plant.N
@@ -432,8 +452,23 @@ def _stall_failure(loop, prep, mod, Y, stall, t_end) -> dict:
             mode = f"fastest mode {lam.real:.3g}{lam.imag:+.3g}j 1/s"
         except np.linalg.LinAlgError:
             idx, mode = int(np.argmax(np.abs(Y))), "Jacobian not available"
-    cause = (
+    stalled = (
         f"the integrator stalled: steps of {h:.2g} s ({mode}: the loop became stiff), "
         f"~{projected:.2g} more right-hand-side calls to reach T = {t_end:g} s at this pace"
     )
-    return {"index": idx, "time": float(t), "value": float(Y[idx]), "cause": cause}
+    big = int(np.argmax(np.abs(Y)))
+    earlier = np.flatnonzero(T <= t - GROWTH_WINDOW)
+    if earlier.size and abs(Y[big]) >= GROWTH_MIN:
+        before = float(np.max(np.abs(X[earlier[-1]])))
+        if abs(Y[big]) >= GROWTH_FACTOR * before:
+            cause = (
+                f"diverging: the largest state grew {abs(Y[big]) / before:.3g}-fold since "
+                f"t = {T[earlier[-1]]:.6g} s (max |state| {before:.3g} then); {stalled}"
+            )
+            return "diverged", {
+                "index": big,
+                "time": float(t),
+                "value": float(Y[big]),
+                "cause": cause,
+            }
+    return "failed", {"index": idx, "time": float(t), "value": float(Y[idx]), "cause": stalled}

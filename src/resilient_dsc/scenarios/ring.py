@@ -28,7 +28,7 @@ import numpy as np
 
 from ..control.gains import ProposedGains
 from ..model.plant import SubsystemModel
-from .expr import parse
+from .expr import Binary, Call, Expr, Num, Var, parse
 from .schema import Scenario, SubsystemSpec
 
 G, L_M, L_P = 9.8, 9.0, 3.0  #: gravity (m/s^2), pendulum and spring-attachment lengths (m)
@@ -40,6 +40,29 @@ PHI_AMPLITUDE = 0.44  #: A of phi_i (Example 2's phi_1): phi_i in [1 - 2A, 1 + 2
 
 def _f(v: float) -> str:
     return repr(float(v))
+
+
+def _sc(x: Var) -> Expr:
+    """``sin(x)*cos(x)``."""
+    return Binary("*", Call("sin", (x,)), Call("cos", (x,)))
+
+
+def psi2_tree(gl: float, cl: float, cr: float, own: str, lft: str, rgt: str) -> Expr:
+    """Tree of ``gl*sin(own) + cl*(sin(lft)*cos(lft) - S_own) + cr*(sin(rgt)*cos(rgt) - S_own)``
+    with ``S_own = sin(own)*cos(own)`` (left-associative, as parsed)."""
+    o, lv, rv = Var(own), Var(lft), Var(rgt)
+    first = Binary("*", Num(float(gl)), Call("sin", (o,)))
+    left = Binary("*", Num(float(cl)), Binary("-", _sc(lv), _sc(o)))
+    right = Binary("*", Num(float(cr)), Binary("-", _sc(rv), _sc(o)))
+    return Binary("+", Binary("+", first, left), right)
+
+
+def phi_tree(amplitude: float, theta: float) -> Expr:
+    """Tree of ``1 + A*(sin(3*t + theta) + sin(t + theta))``."""
+    t, th = Var("t"), Num(float(theta))
+    s3 = Call("sin", (Binary("+", Binary("*", Num(3.0), t), th),))
+    s1 = Call("sin", (Binary("+", t, th),))
+    return Binary("+", Num(1.0), Binary("*", Num(float(amplitude)), Binary("+", s3, s1)))
 
 
 def pendulum_ring(
@@ -92,13 +115,13 @@ def pendulum_ring(
         )
         th = _f(theta[i])
         phi = f"1 + {_f(phi_amplitude)}*(sin(3*t + {th}) + sin(t + {th}))"
-        # parsed by the safe parser with exactly the names docs/method.md §1 lets psi_{i,2} use here
-        # (built directly rather than via scenario_from_dict, whose per-subsystem variable
-        # sets hold all N first states: O(N^2) for N = 10^4)
+        # the trees the safe parser makes of these two texts (a test checks they are equal),
+        # built directly: parsing 2 N texts would cost seconds for N = 10^4 (and
+        # scenario_from_dict's per-subsystem variable sets, holding all N first states, O(N^2))
         model = SubsystemModel(
             x0=X0[i % len(X0)],
-            psi=(zero, parse(psi2, frozenset({own, lft, rgt}))),
-            sensitivity=parse(phi, frozenset({"t"})),
+            psi=(zero, psi2_tree(G / L_M, c[left] / m, c[i] / m, own, lft, rgt)),
+            sensitivity=phi_tree(phi_amplitude, theta[i]),
         )
         gains = ProposedGains(
             D=2.0,

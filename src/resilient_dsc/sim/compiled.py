@@ -75,6 +75,20 @@ def compile_plant(plant: Plant) -> CompiledPlant:
     )
 
 
+#: closed loops with at least this many states evaluate their subsystems on every core
+#: (the parallel twins of the driver); below it one thread is faster (measured on the ring)
+PARALLEL_MIN_STATES = 3000
+
+
+def parallel_threads(n_states: int) -> int:
+    """Threads the compiled driver uses for a loop of ``n_states`` states (1: serial)."""
+    if n_states < PARALLEL_MIN_STATES:
+        return 1
+    import numba
+
+    return int(numba.get_num_threads())
+
+
 def require_method(method: str) -> None:
     if method not in COMPILED_METHODS:
         raise InputError(
@@ -223,8 +237,9 @@ def integrate_compiled(
     t_grid = np.ascontiguousarray(t_grid, dtype=np.float64)
     names, store, out_idx = select_signals(loop, signals)
     mod = prep.plant.module
+    threads = parallel_threads(loop.n_states)
     # the one method dispatch (explicit pairs or rosenbrock_src): see _fast.rosenbrock
-    run_record = driver_entry(mod, opts.method, "run_record")
+    run_record = driver_entry(mod, opts.method, "run_record", threads > 1)
     fresh = not run_record.signatures
     G, N = t_grid.size, loop.plant.N
     start = time.perf_counter()
@@ -242,7 +257,7 @@ def integrate_compiled(
     if progress is None:
         C, Y = run_record(prep.S, prep.x0, t_grid, rec, *args, band)
     else:
-        C, Y = _run_in_pieces(mod, prep, t_grid, rec, args, band, progress, opts.method)
+        C, Y = _run_in_pieces(mod, prep, t_grid, rec, args, band, progress, opts.method, threads)
     wall = time.perf_counter() - start
     code = int(C[6])
     rows = int(C[11])
@@ -261,6 +276,7 @@ def integrate_compiled(
         "status": status,
         "wall_s": wall,
         "first_call_in_process": fresh,
+        "threads": threads,
     }
     failure = failure_dict(code, C[7], C[8], C[9], opts)
     T, Xs, U, Yo, PHo = rec[0], rec[1], rec[2], rec[3], rec[4]
@@ -277,11 +293,11 @@ def integrate_compiled(
     )
 
 
-def _run_in_pieces(mod, prep: Prepared, t_grid, rec, args, band, progress, method):
+def _run_in_pieces(mod, prep: Prepared, t_grid, rec, args, band, progress, method, threads):
     """The driver called on pieces of the horizon, ~0.1 s of work each, with ``progress``
     after every piece; the carry (state, step size, FSAL derivative) makes it one run."""
     new_carry = driver_entry(mod, method, "new_carry")
-    integrate_carry = driver_entry(mod, method, "integrate_carry")
+    integrate_carry = driver_entry(mod, method, "integrate_carry", threads > 1)
     C, Y, F = new_carry(mod.initial_state(prep.S, prep.x0, t_grid[0]))
     t0, t_end = float(t_grid[0]), float(t_grid[-1])
     piece = (t_end - t0) / 1000.0

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ...model.plant import Plant
-from ...scenarios.expr import Binary, Call, Expr, Num, Unary, Var, emit, evaluate, variables_of
+from ...scenarios.expr import Binary, Call, Expr, Num, Unary, Var, emit, evaluate
 
 _STATE = re.compile(r"^x(\d+)_(\d+)$")
 
@@ -46,9 +46,27 @@ class _Canon:
         self.i, self.offsets, self.j = i, offsets, j
         self.params: list[float] = []
         self.foreign: list[int] = []  # plant-state indices of foreign x_{l,1}
+        self._const: dict[int, bool] = {}  # id(node) -> has no variables
+
+    def _constant(self, e: Expr) -> bool:
+        """Whether ``e`` has no variables; one bottom-up pass fills the memo for the tree."""
+        c = self._const.get(id(e))
+        if c is None:
+            if isinstance(e, Num):
+                c = True
+            elif isinstance(e, Var):
+                c = False
+            elif isinstance(e, Unary):
+                c = self._constant(e.operand)
+            elif isinstance(e, Binary):
+                c = self._constant(e.left) & self._constant(e.right)
+            else:
+                c = all([self._constant(a) for a in e.args])
+            self._const[id(e)] = c
+        return c
 
     def __call__(self, e: Expr) -> Expr:
-        if not isinstance(e, Num) and not variables_of(e):
+        if not isinstance(e, Num) and self._constant(e):
             # a constant subtree such as (g/l_m): folded here with the same IEEE double
             # arithmetic the reference path does at run time, then lifted as one parameter
             e = Num(evaluate(e, {}))
@@ -60,7 +78,7 @@ class _Canon:
         if isinstance(e, Unary):
             return Unary(e.op, self(e.operand))
         if isinstance(e, Binary):
-            if e.op == "**" and not variables_of(e.right):
+            if e.op == "**" and self._constant(e.right):
                 # literal exponent, so emit keeps writing x*x for x**2
                 return Binary(e.op, self(e.left), Num(evaluate(e.right, {})))
             return Binary(e.op, self(e.left), self(e.right))
@@ -170,7 +188,7 @@ def plant_source(psi: list[ShapeGroup], phi: list[ShapeGroup]) -> str:
         lines += [
             "@_inline",
             f"def _psi_{s}(t, x, u, out, it, ft, M, io, fo):",
-            "    for r in range(M):",
+            "    for r in prange(M):",
             f"        k = io + r * {stride}",
             f"        q = fo + r * {g.n_params}",
             "        b = it[k + 2]",
@@ -181,7 +199,7 @@ def plant_source(psi: list[ShapeGroup], phi: list[ShapeGroup]) -> str:
         lines += [
             "@_inline",
             f"def _phi_{s}(t, phi, it, ft, M, io, fo):",
-            "    for r in range(M):",
+            "    for r in prange(M):",
             f"        q = fo + r * {g.n_params}",
             f"        phi[it[io + r]] = {g.source}",
             "",

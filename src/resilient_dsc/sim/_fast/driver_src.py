@@ -51,7 +51,7 @@ def _controllers(X, dX, S, u, phi):
     """u_i and d(controller state)/dt for every subsystem, from y_i = phi_i x_{i,1} only."""
     si = S[6]
     CP = S[7]
-    for i in range(si.shape[0]):
+    for i in prange(si.shape[0]):  # parallel in the *_par twins
         n = si[i, 0]
         a = si[i, 2]
         e = si[i, 3]
@@ -85,8 +85,9 @@ def _controllers(X, dX, S, u, phi):
 
 
 @_inline
-def _rhs(t, X, dX, S, u, phi):
-    """dX/dt of the closed loop (same layout and order of operations as ClosedLoop.rhs)."""
+def _outputs(t, X, dX, S, u, phi):
+    """phi_i(t), the inputs u_i the plant gets (saturated) and, for continuous-time
+    controllers, d(controller state)/dt: every part of :func:`_rhs` but the plant's."""
     _phi(t, S, phi)
     hold = S[10]
     if hold[0] == 0.0:
@@ -103,6 +104,12 @@ def _rhs(t, X, dX, S, u, phi):
             u[i] = umax[i]
         elif u[i] < -umax[i]:
             u[i] = -umax[i]
+
+
+@_inline
+def _rhs(t, X, dX, S, u, phi):
+    """dX/dt of the closed loop (same layout and order of operations as ClosedLoop.rhs)."""
+    _outputs(t, X, dX, S, u, phi)
     psi_all(t, X, u, dX, S[0], S[1], S[2])
     si = S[6]
     for i in range(si.shape[0]):
@@ -117,6 +124,12 @@ def _rhs(t, X, dX, S, u, phi):
 def _rhs_call(t, X, dX, S, u, phi):
     """:func:`_rhs` behind a real call (cold call sites; the stage loop inlines ``_rhs``)."""
     _rhs(t, X, dX, S, u, phi)
+
+
+@_jit
+def _outputs_call(t, X, dX, S, u, phi):
+    """:func:`_outputs` behind a real call (recording the grid)."""
+    _outputs(t, X, dX, S, u, phi)
 
 
 @_jit
@@ -151,10 +164,32 @@ def _initial_state(t0, x0, S, X):
 
 @_inline
 def _first_bad(v):
+    """Index of the first non-finite entry of ``v``, or -1 (a sum of ``v - v``, which is 0
+    exactly unless some entry is inf or NaN, runs first: one vectorised/parallel pass)."""
+    chk = 0.0
+    for k in prange(v.size):
+        chk += v[k] - v[k]
+    if chk == 0.0:
+        return -1
     for k in range(v.size):
         if not math.isfinite(v[k]):
             return k
     return -1
+
+
+@_inline
+def _combine(out, y, K, a, rows, h):
+    """``out = y + h sum_{r < rows} a[r] K[r]`` (a Runge-Kutta stage): the sum runs in
+    ``r`` order as a scalar loop would (same rounding), but row by row, streaming contiguous
+    rows of ``K`` (each row pass in parallel in the twins)."""
+    for q in prange(out.size):
+        out[q] = 0.0
+    for r in range(rows):
+        c = a[r]
+        for q in prange(out.size):
+            out[q] += c * K[r, q]
+    for q in prange(out.size):
+        out[q] = y[q] + out[q] * h
 
 
 # Output record ``rec`` of one run (all arrays; see sim/compiled.py ``record``)::
@@ -175,8 +210,7 @@ def _sample(t, y, S, row, rec, u, phi, scratch, band):
     """Record output row ``row``: time, the stored states, u_i, y_i, phi_i (as
     ClosedLoop.outputs) and the running per-subsystem metrics of SimulationResult.summary().
 
-    Goes through :func:`_rhs_call` (u_i is a by-product) rather than another inlined copy of
-    the controllers: one copy less to compile, a negligible psi evaluation per grid point.
+    Goes through :func:`_outputs_call` (u_i, phi_i without the plant's psi evaluation).
     """
     T, Xs, U, Yo, PHo, store_idx, u_idx, y_idx, phi_idx, M, RB = rec
     T[row] = t
@@ -185,7 +219,7 @@ def _sample(t, y, S, row, rec, u, phi, scratch, band):
     metrics = RB.shape[0] > 0
     if not (metrics or u_idx.size > 0 or y_idx.size > 0 or phi_idx.size > 0):
         return
-    _rhs_call(t, y, scratch, S, u, phi)
+    _outputs_call(t, y, scratch, S, u, phi)
     si = S[6]
     for m in range(u_idx.size):
         U[row, m] = u[u_idx[m]]
@@ -380,25 +414,17 @@ def integrate_carry(
                 t_new = t_end
             h = t_new - t
             h_abs = abs(h)
-            for q in range(n):
+            for q in prange(n):
                 K[0, q] = f[q]
             bad = -1
             for s in range(1, n_stages + 1):
                 if s < n_stages:
                     yin = ytmp
-                    for q in range(n):
-                        acc = 0.0
-                        for r in range(s):
-                            acc += A[s, r] * K[r, q]
-                        ytmp[q] = y[q] + acc * h
+                    _combine(ytmp, y, K, A[s], s, h)
                     ts = t + CC[s] * h
                 else:
                     yin = ynew
-                    for q in range(n):
-                        acc = 0.0
-                        for r in range(n_stages):
-                            acc += B[r] * K[r, q]
-                        ynew[q] = y[q] + h * acc
+                    _combine(ynew, y, K, B, n_stages, h)
                     ts = t_new
                 _rhs(ts, yin, K[s], S, u, phi)  # the one inlined call site (hot loop)
                 nfev += 1
@@ -411,7 +437,7 @@ def integrate_carry(
             if dop:
                 e5 = 0.0
                 e3 = 0.0
-                for q in range(n):
+                for q in prange(n):
                     sc = atol + max(abs(y[q]), abs(ynew[q])) * rtol
                     a5 = 0.0
                     a3 = 0.0
@@ -426,7 +452,7 @@ def integrate_carry(
                     err = abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
             else:
                 acc2 = 0.0
-                for q in range(n):
+                for q in prange(n):
                     sc = atol + max(abs(y[q]), abs(ynew[q])) * rtol
                     a1 = 0.0
                     for r in range(n_stages + 1):
@@ -461,14 +487,10 @@ def integrate_carry(
             if dop:
                 for s in range(AX.shape[0]):
                     row = n_stages + 1 + s
-                    for q in range(n):
-                        acc = 0.0
-                        for r in range(row):
-                            acc += AX[s, r] * K[r, q]
-                        ytmp[q] = y[q] + acc * h
+                    _combine(ytmp, y, K, AX[s], row, h)
                     _rhs_call(t + CX[s] * h, ytmp, K[row], S, u, phi)
                     nfev += 1
-                for q in range(n):
+                for q in prange(n):
                     dy = ynew[q] - y[q]
                     Q[0, q] = dy
                     Q[1, q] = h * K[0, q] - dy
@@ -481,7 +503,7 @@ def integrate_carry(
                 nF = DD.shape[0] + 3
             else:
                 nF = P.shape[1]
-                for q in range(n):
+                for q in prange(n):
                     for m in range(nF):
                         acc = 0.0
                         for r in range(n_stages + 1):
@@ -490,7 +512,7 @@ def integrate_carry(
             for g in range(filled, hi):
                 x = (t_grid[g] - t) / h
                 if dop:
-                    for q in range(n):
+                    for q in prange(n):
                         v = 0.0
                         for m in range(nF):
                             v += Q[nF - 1 - m, q]
@@ -500,7 +522,7 @@ def integrate_carry(
                                 v *= 1.0 - x
                         ytmp[q] = v + y[q]
                 else:
-                    for q in range(n):
+                    for q in prange(n):
                         v = 0.0
                         p = 1.0
                         for m in range(nF):
@@ -521,7 +543,7 @@ def integrate_carry(
                 kmax = q
         t = t_new
         y, ynew = ynew, y
-        for q in range(n):
+        for q in prange(n):
             f[q] = K[n_stages, q]
         if not abs(y[kmax]) <= bound:
             status = ST_DIVERGED if math.isfinite(y[kmax]) else ST_NONFINITE_STATE
@@ -662,3 +684,20 @@ def _window_rows(t_grid, window):
         if g - lo + 1 > best:
             best = g - lo + 1
     return min(G + 1, best + 2)
+
+
+# Parallel twins for loops of many subsystems: the functions that inline ``_rhs``/``_outputs``
+# compiled again with ``parallel=True``, so their ``prange`` loops over subsystems (controllers,
+# the generated psi/phi loops) run on every core; their callers are serial twins that call
+# them. Compiled only when used (see sim/compiled.py ``parallel_threads``).
+_rhs_call_par = _twin(_rhs_call, "_rhs_call_par", _jit_parallel)
+_outputs_call_par = _twin(_outputs_call, "_outputs_call_par", _jit_parallel)
+_sample_par = _twin(_sample, "_sample_par", _jit, _outputs_call=_outputs_call_par)
+integrate_carry_par = _twin(
+    integrate_carry,
+    "integrate_carry_par",
+    _jit_parallel,
+    _rhs_call=_rhs_call_par,
+    _sample=_sample_par,
+)
+run_record_par = _twin(run_record, "run_record_par", _jit, integrate_carry=integrate_carry_par)

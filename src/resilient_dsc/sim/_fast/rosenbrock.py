@@ -83,8 +83,15 @@ def check_dense_size(method: str, n_states: int) -> None:
         )
 
 
-def driver_entry(module, method: str, name: str):
-    """The generated module's function ``name`` for ``method`` (the one dispatch point)."""
+#: entry points with a parallel twin (explicit pairs; see the end of ``driver_src``)
+_PARALLEL = ("run_record", "integrate_carry")
+
+
+def driver_entry(module, method: str, name: str, parallel: bool = False):
+    """The generated module's function ``name`` for ``method`` (the one dispatch point);
+    ``parallel``: its twin whose loops over subsystems run on every core (explicit pairs)."""
     if method in ROSENBROCK_METHODS:
         name = _ENTRIES[name]
+    elif parallel and name in _PARALLEL:
+        name += "_par"
     return getattr(module, name)
