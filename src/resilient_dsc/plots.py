@@ -250,8 +250,9 @@ def new_figure(figsize: tuple[float, float] = FIGSIZE) -> Figure:
     return Figure(figsize=figsize, layout="constrained")
 
 
-def save_figure(fig: Figure, path: str | Path) -> Path:
-    """Save ``fig`` as PNG (dpi 130, tight bounding box) and return the path.
+def save_figure(fig: Figure, path: str | Path, *, dpi: int = DPI, tight: bool = True) -> Path:
+    """Save ``fig`` (format from the suffix, PNG by default; ``tight``: tight bounding box)
+    and return the path.
 
     Atomic (:mod:`resilient_dsc._atomic`): never a half-written image under ``path``.
     """
@@ -259,7 +260,12 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
 
     path = Path(path)
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=DPI, bbox_inches="tight", format=path.suffix[1:] or "png")
+        fig.savefig(
+            tmp,
+            dpi=dpi,
+            bbox_inches="tight" if tight else None,
+            format=path.suffix[1:] or "png",
+        )
     return path
 
 

@@ -187,3 +187,36 @@ def test_figures_are_written_atomically(tmp_path):
     path = save_figure(fig, tmp_path / "line.png")
     assert path.read_bytes()[:4] == b"\x89PNG"
     assert os.listdir(tmp_path) == ["line.png"]
+
+
+def test_every_output_writer_goes_through_the_atomic_rename(tmp_path, monkeypatch):
+    """Scenario files (check --suggest, tune), the C export, reproduce's comparison tables and
+    figures of sweeps/tune/the real-loop study: a failure at the final rename leaves the
+    previous file as it was (and no temporary file)."""
+    import resilient_dsc._atomic as atomic
+    from resilient_dsc.design.toml_writer import write_scenario
+    from resilient_dsc.export_c import export_c
+    from resilient_dsc.plots import new_figure, save_figure
+    from resilient_dsc.scenarios import load_scenario
+
+    sc = load_scenario("example2")
+    toml = write_scenario(sc, tmp_path / "s.toml")
+    c_files = export_c("example2", 1, tmp_path / "c")
+    fig = new_figure((2, 2))
+    fig.add_subplot().plot([0, 1], [0, 1])
+    png = save_figure(fig, tmp_path / "f.png", dpi=50, tight=False)
+    before = {p: p.read_bytes() for p in (toml, png, *c_files)}
+
+    def refuse(src, dst):
+        raise OSError("disk full (test)")
+
+    monkeypatch.setattr(atomic.os, "replace", refuse)
+    with pytest.raises(OSError, match="disk full"):
+        write_scenario(sc.replace(name="other"), toml)
+    with pytest.raises(OSError, match="disk full"):
+        export_c("example2", 1, tmp_path / "c", sample_period=0.005)
+    with pytest.raises(OSError, match="disk full"):
+        save_figure(fig, png)
+    for p, data in before.items():
+        assert p.read_bytes() == data
+    assert not [p for p in tmp_path.rglob("*") if ".tmp" in p.name]

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import tomlkit
 
+from .._atomic import write_text
 from ..control.gains import DominationGains, ProposedGains
 from ..errors import InputError
 from ..scenarios import Scenario
@@ -120,5 +121,5 @@ def scenario_to_toml(scenario: Scenario, header: str = "") -> str:
 def write_scenario(scenario: Scenario, path: str | Path, header: str = "") -> Path:
     """Write :func:`scenario_to_toml` to ``path`` (UTF-8) and return the path."""
     path = Path(path)
-    path.write_text(scenario_to_toml(scenario, header), encoding="utf-8")
+    write_text(path, scenario_to_toml(scenario, header))  # atomic: never a torn scenario
     return path

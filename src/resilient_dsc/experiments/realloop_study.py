@@ -22,6 +22,9 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from .._atomic import write_text
+from ..plots import save_figure
+
 EXAMPLES = ("example1", "example2")
 CONTROLLERS = ("proposed", "nonadaptive", "domination")
 SAMPLE_PERIODS: tuple[float | None, ...] = (None, 0.001, 0.002, 0.005, 0.01)
@@ -119,7 +122,7 @@ def save_rows(rows: list[dict], path: str | Path) -> Path:
             return [fix(x) for x in v]
         return v
 
-    path.write_text(json.dumps([{k: fix(v) for k, v in r.items()} for r in rows], indent=1))
+    write_text(path, json.dumps([{k: fix(v) for k, v in r.items()} for r in rows], indent=1))
     return path
 
 
@@ -289,8 +292,7 @@ def _plot_sweep(rows, sweep: str, path: Path) -> Path:
         ax.set_ylabel("ultimate bound max_i |x_i1| over last 5 s")
         ax.set_title(ex)
         ax.legend(fontsize=8, loc="best")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path, dpi=130, tight=False)
     return path
 
 
@@ -323,7 +325,7 @@ def _plot_saturated_run(path: Path, example: str = "example1", u_max: float = 50
     ax2.set_yscale("symlog", linthresh=10)
     ax1.set_title(f"{example}, proposed controller")
     ax1.legend(fontsize=8)
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path, dpi=130, tight=False)
     return path
 
 
@@ -352,7 +354,7 @@ def write_study(
         save_rows(run_study(progress=progress, **kw), data)
     rows = load_rows(data)
     table = out / "realloop_study.md"
-    table.write_text(study_tables(rows))
+    write_text(table, study_tables(rows))
     if progress:
         progress(study_tables(rows))
     return [data, table, *study_figures(rows, out)]

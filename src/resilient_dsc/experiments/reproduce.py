@@ -7,6 +7,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from .._atomic import write_text
 from ..report import summary_rows, summary_table
 from ..sim import SimulationResult, simulate
 
@@ -47,9 +48,9 @@ def reproduce(
                 )
     results = [r for e in EXAMPLES for r in runs[e].values()]
     table = summary_table(results)
-    (out / "comparison.txt").write_text(table + "\n")
-    (out / "comparison.md").write_text(summary_table(results, markdown=True) + "\n")
-    (out / "comparison.json").write_text(json.dumps(summary_rows(results), indent=2) + "\n")
+    write_text(out / "comparison.txt", table + "\n")
+    write_text(out / "comparison.md", summary_table(results, markdown=True) + "\n")
+    write_text(out / "comparison.json", json.dumps(summary_rows(results), indent=2) + "\n")
     if plots:
         from .figures import paper_figures
 

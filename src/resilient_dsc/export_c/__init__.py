@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .._atomic import write_text
 from .generator import CController, generate_c
 
 DEFAULT_SAMPLE_PERIOD = 0.001  #: s, when neither --sample-period nor the scenario gives one
@@ -44,8 +45,8 @@ def export_c(
     out.mkdir(parents=True, exist_ok=True)
     h_name, c_name = code.names
     paths = [out / h_name, out / c_name]
-    paths[0].write_text(code.header)
-    paths[1].write_text(code.source)
+    write_text(paths[0], code.header)  # atomic: never a torn source file
+    write_text(paths[1], code.source)
     return paths
 
 

@@ -22,6 +22,8 @@ import pyarrow.compute as pc
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 
+from .._atomic import atomic_write
+from ..plots import save_figure
 from .plan import Plan
 
 _MARKERS = {"proposed": "o", "nonadaptive": "s", "domination": "D"}
@@ -240,14 +242,14 @@ def write_figures(table: pa.Table, plan: Plan, out: Path) -> list[Path]:
     for controller, c in all_cells.items():
         fig = map_figure(c, controller, plan, scope, lo, hi)
         path = out / f"map_{controller}.png"
-        fig.savefig(path, dpi=110)
+        save_figure(fig, path, dpi=110, tight=False)
         written.append(path)
         bounds[controller] = boundary(c)
     amax = float(np.max(table["phi_amplitude"].to_numpy(zero_copy_only=False)))
     path = out / "boundary.png"
-    boundary_figure(bounds, plan, amax).savefig(path, dpi=110)
+    save_figure(boundary_figure(bounds, plan, amax), path, dpi=110, tight=False)
     written.append(path)
-    with open(out / "boundary.csv", "w", newline="") as fh:
+    with atomic_write(out / "boundary.csv", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(
             [

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._atomic import write_text
 from . import study as st
 from .evaluate import RunSetup, run_jobs
 from .objective import summarize
@@ -156,23 +157,25 @@ def write_outputs(
             tuned_path = _write_tuned(spec, scenario, gains, out, report)
             report["files"].append(tuned_path.name)
     if plots:
+        from ..plots import save_figure
         from .figures import convergence_figure, pareto_figure, trajectories_figure
 
-        pareto_figure(spec, complete, best, chosen, report).savefig(out / "pareto.png", dpi=110)
-        convergence_figure(spec, trials).savefig(out / "convergence.png", dpi=110)
+        pareto = pareto_figure(spec, complete, best, chosen, report)
+        save_figure(pareto, out / "pareto.png", dpi=110, tight=False)
+        save_figure(convergence_figure(spec, trials), out / "convergence.png", dpi=110, tight=False)
         report["files"] += ["pareto.png", "convergence.png"]
         if "tuned" in val_rows:
             k = _worst_profile(spec, val_rows["tuned"])
             fig = trajectories_figure(
                 scenario, base, gains, variation(val_draws[k], scenario.N), val_draws[k], vsetup
             )
-            fig.savefig(out / "trajectories.png", dpi=110)
+            save_figure(fig, out / "trajectories.png", dpi=110, tight=False)
             report["trajectories_profile"] = {"index": k + 1, **val_draws[k]}
             report["files"].append("trajectories.png")
     report["files"] += ["report.json", "report.md"]
     public = {k: v for k, v in report.items() if not k.startswith("_")}
-    _atomic_text(out / "report.json", json.dumps(public, indent=2, allow_nan=False) + "\n")
-    _atomic_text(out / "report.md", markdown(spec, public))
+    write_text(out / "report.json", json.dumps(public, indent=2, allow_nan=False) + "\n")
+    write_text(out / "report.md", markdown(spec, public))
     return report
 
 
@@ -250,17 +253,7 @@ def _write_tuned(spec: TuneSpec, scenario, gains, out: Path, report: dict) -> Pa
         f"{spec.sampler}, {spec.samples} training profiles, risk {spec.risk_label})\n"
         f"Validation and comparison: report.md in this folder"
     )
-    path = out / "tuned.toml"
-    tmp = out / "tuned.toml.tmp"
-    write_scenario(tuned, tmp, header)
-    tmp.replace(path)
-    return path
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    return write_scenario(tuned, out / "tuned.toml", header)  # atomic
 
 
 def _clean(d: dict) -> dict:
