@@ -54,8 +54,6 @@ EXTREME_EXPRESSIONS = st.sampled_from(
 def _known_gap(exc: BaseException) -> str | None:
     """Failures outside this fuzz's files, reported to their owners and pinned by the strict
     xfail tests below (remove the entry when they pass)."""
-    if isinstance(exc, ValueError) and "initial state `y0` must be finite" in str(exc):
-        return "non-finite controller initial state (SciPy ValueError)"
     return None
 
 
@@ -172,10 +170,12 @@ def test_phi_overflow_mid_run_is_a_failed_run(tmp_path, capsys):
     assert _run(tmp_path, text, "--sample-period", "0.01") == 3
 
 
-def test_gap_nonfinite_initial_state(tmp_path, capsys):
+def test_nonfinite_initial_state_names_the_field(tmp_path, capsys):
     """A controller state that overflows at t = 0 (alpha_1 = 1e300, x(0) = 1e10): one line,
-    exit 2 — but SciPy's message names no field (reported: sim/reference.py)."""
+    exit 2, naming the subsystem's controller and the state."""
     text = CHAIN.format(x0="1e10", phi="1", controller=PROPOSED.format(alpha="1e300"))
     assert _run(tmp_path, text) == 2
     err = capsys.readouterr().err.strip()
-    assert err.endswith("All components of the initial state `y0` must be finite."), err
+    assert len(err.splitlines()) == 1, err
+    assert ": subsystems[1].controller: nubar1_2(0) = " in err, err
+    assert "the initial state is not finite" in err, err

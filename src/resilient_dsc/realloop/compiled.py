@@ -87,7 +87,7 @@ def integrate_sampled_compiled(
 ) -> SampledTrajectory:
     """Compiled twin of :func:`~resilient_dsc.realloop.loop.integrate_sampled` (same
     contract: states on the grid, the held signals, cut at a failure)."""
-    from ..sim.compiled import STATUS_CODES, driver_args, failure_dict
+    from ..sim.compiled import STATUS_CODES, driver_args, failure_dict, run_stats
 
     plant = loop.plant
     N, nx = plant.N, plant.n_states
@@ -135,17 +135,8 @@ def integrate_sampled_compiled(
     Tr, X, U, UC, YM, PH, YO = (np.array(a[:filled]) for a in rows)
     held = {"u": U, "ucmd": UC, "ymeas": YM, "phi": PH, "y": YO}
     stats = {
-        "backend": "compiled",
+        **run_stats(opts, C, status, wall),
         "loop": "sampled",
-        "method": opts.method,
-        "rtol": opts.rtol,
-        "atol": opts.atol,
-        "max_step": opts.max_step,
-        "nfev": int(C[2]),
-        "steps": int(C[3]),
-        "rejected": int(C[4]),
-        "status": status,
-        "wall_s": wall,
         "sample_period": Ts,
         "samples": K,
         "first_call_in_process": fresh,
@@ -263,6 +254,8 @@ def integrate_device_compiled(
         CompiledTrajectory,
         driver_args,
         failure_dict,
+        new_record_for,
+        run_stats,
         select_signals,
     )
     from ..sim.result import SETTLING_THRESHOLD, ULTIMATE_WINDOW
@@ -279,18 +272,9 @@ def integrate_device_compiled(
     fresh = not mod.integrate_carry.signatures
     t_grid = np.ascontiguousarray(t_grid, dtype=np.float64)
     names, store, out_idx = select_signals(loop, None)
-    G, N = t_grid.size, loop.plant.N
+    N = loop.plant.N
     start = time.perf_counter()
-    rec = mod.new_record(
-        G,
-        store.size,
-        store,
-        out_idx["u"],
-        out_idx["y"],
-        out_idx["phi"],
-        N,
-        mod._window_rows(t_grid, ULTIMATE_WINDOW),
-    )
+    rec = new_record_for(mod, t_grid, store, out_idx, N)
     band = SETTLING_THRESHOLD
     X0 = mod.initial_state(prep.S, prep.x0, t_grid[0])
     stiff = opts.method in ROSENBROCK_METHODS
@@ -355,7 +339,7 @@ def integrate_device_compiled(
         if budget_spent:
             failure["cause"] += f"; stopped after the budget of {DEVICE_MAX_NFEV:.0e} calls"
     stats = {
-        "backend": "compiled",
+        **run_stats(opts, C, status, wall),
         "loop": "continuous",
         "switched": None
         if switched is None
@@ -363,15 +347,6 @@ def integrate_device_compiled(
             f"{opts.method} -> {STIFF_METHOD} at t = {switched[0]:.6g} s (explicit steps of "
             f"{switched[1]:.2g} s, capped by stability)"
         ),
-        "method": opts.method,
-        "rtol": opts.rtol,
-        "atol": opts.atol,
-        "max_step": opts.max_step,
-        "nfev": int(C[2]),
-        "steps": int(C[3]),
-        "rejected": int(C[4]),
-        "status": status,
-        "wall_s": wall,
         "first_call_in_process": fresh,
     }
     T, Xs, U, Yo, PHo = rec[0], rec[1], rec[2], rec[3], rec[4]

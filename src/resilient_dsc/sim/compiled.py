@@ -206,6 +206,39 @@ def select_signals(loop: ClosedLoop, signals) -> tuple[list[str], np.ndarray, di
     )
 
 
+def new_record_for(mod, t_grid: np.ndarray, store: np.ndarray, out_idx: dict, N: int) -> tuple:
+    """The driver's output record for the states ``store`` and outputs ``out_idx`` of
+    :func:`select_signals` on ``t_grid``, with the metrics of every subsystem."""
+    from .result import ULTIMATE_WINDOW
+
+    return mod.new_record(
+        t_grid.size,
+        store.size,
+        store,
+        out_idx["u"],
+        out_idx["y"],
+        out_idx["phi"],
+        N,
+        mod._window_rows(t_grid, ULTIMATE_WINDOW),
+    )
+
+
+def run_stats(opts: ReferenceOptions, C: np.ndarray, status: str, wall: float) -> dict:
+    """``result.stats`` of a compiled run from its carry ``C`` (counters in slots 2..4)."""
+    return {
+        "backend": "compiled",
+        "method": opts.method,
+        "rtol": opts.rtol,
+        "atol": opts.atol,
+        "max_step": opts.max_step,
+        "nfev": int(C[2]),
+        "steps": int(C[3]),
+        "rejected": int(C[4]),
+        "status": status,
+        "wall_s": wall,
+    }
+
+
 def integrate_compiled(
     loop: ClosedLoop,
     t_grid: np.ndarray,
@@ -241,18 +274,9 @@ def integrate_compiled(
     # the one method dispatch (explicit pairs or rosenbrock_src): see _fast.rosenbrock
     run_record = driver_entry(mod, opts.method, "run_record", threads > 1)
     fresh = not run_record.signatures
-    G, N = t_grid.size, loop.plant.N
+    N = loop.plant.N
     start = time.perf_counter()
-    rec = mod.new_record(
-        G,
-        store.size,
-        store,
-        out_idx["u"],
-        out_idx["y"],
-        out_idx["phi"],
-        N,
-        mod._window_rows(t_grid, ULTIMATE_WINDOW),
-    )
+    rec = new_record_for(mod, t_grid, store, out_idx, N)
     band = SETTLING_THRESHOLD
     if progress is None:
         C, Y = run_record(prep.S, prep.x0, t_grid, rec, *args, band)
@@ -264,20 +288,8 @@ def integrate_compiled(
     metrics = np.empty((N, 5))
     mod.finish_metrics(rec, rows, code == 0, Y, prep.layout.sysint, ULTIMATE_WINDOW, metrics)
     status = STATUS_CODES[code][0]
-    stats = {
-        "backend": "compiled",
-        "method": opts.method,
-        "rtol": opts.rtol,
-        "atol": opts.atol,
-        "max_step": opts.max_step,
-        "nfev": int(C[2]),
-        "steps": int(C[3]),
-        "rejected": int(C[4]),
-        "status": status,
-        "wall_s": wall,
-        "first_call_in_process": fresh,
-        "threads": threads,
-    }
+    stats = {**run_stats(opts, C, status, wall), "first_call_in_process": fresh}
+    stats["threads"] = threads
     failure = failure_dict(code, C[7], C[8], C[9], opts)
     T, Xs, U, Yo, PHo = rec[0], rec[1], rec[2], rec[3], rec[4]
     # one transpose per block (rows of the copy are contiguous columns), not a strided copy

@@ -12,6 +12,7 @@ import numpy as np
 from ..control import DominationGains, Gains, ProposedGains, make_controller
 from ..errors import InputError
 from ..scenarios import Scenario, load_scenario
+from ..scenarios.schema import ScenarioError
 from .closed_loop import ClosedLoop
 from .reference import (
     COMPILED_ONLY_METHODS,
@@ -173,6 +174,8 @@ def simulate(
         backend = choice.backend
         if choice.method != opts.method:
             opts = replace(opts, method=choice.method)
+    X0 = loop.initial_state(float(t_grid[0]))
+    _require_finite_start(scenario, loop, X0)
     if backend == "compiled":
         from .progress import reporter
 
@@ -186,7 +189,7 @@ def simulate(
         with reporter(progress) as report:
             raw = integrate_reference(
                 loop.rhs,
-                loop.initial_state(),
+                X0,
                 t_grid,
                 opts,
                 locate=loop.locate_error,
@@ -201,6 +204,25 @@ def simulate(
     if Ls:
         info["domination_L"] = [g.L if isinstance(g, DominationGains) else None for g in gains]
     return assemble_result(scenario, loop, raw, info)
+
+
+def _require_finite_start(scenario: Scenario, loop: ClosedLoop, X0: np.ndarray) -> None:
+    """An :class:`InputError` naming the subsystem and signal when X(0) is not finite (a
+    controller initialised from y_i(0) with gains that overflow, or an overflowing x0)."""
+    bad = np.flatnonzero(~np.isfinite(X0))
+    if bad.size == 0:
+        return
+    k = int(bad[0])
+    i = loop.subsystem_of(k)
+    name = loop.state_names()[k]
+    plant_state = k < loop.plant.n_states
+    raise ScenarioError(
+        scenario.source,
+        f"subsystems[{i}].{'x0' if plant_state else 'controller'}",
+        f"{name}(0) = {X0[k]!r}: the initial state is not finite"
+        + ("" if plant_state else " (the controller starts from y_i(0) and its gains)")
+        + "; choose smaller values",
+    )
 
 
 #: explicit pair of the automatic choice, and the one for tight tolerances (rtol below
