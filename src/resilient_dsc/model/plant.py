@@ -12,6 +12,7 @@ State layout: the plant state is ``x = [x_1; ...; x_N]`` with ``x_i`` at
 from __future__ import annotations
 
 import re
+from collections import ChainMap
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
@@ -111,10 +112,11 @@ class Plant:
         """Source of ``name(t, x, u, out)`` writing every psi_{i,j} into ``out`` (layout of x)."""
         off = self.offsets
         lines = [f"def {name}(t, x, u, out):"]
+        first = {f"x{l}_1": f"x[{off[l - 1]}]" for l in range(1, self.N + 1)}  # once: O(N)
         for i, s in enumerate(self.subsystems, 1):
-            slots = {"t": "t", f"u{i}": f"u[{i - 1}]"}
-            slots.update({f"x{l}_1": f"x[{off[l - 1]}]" for l in range(1, self.N + 1)})
-            slots.update({f"x{i}_{j}": f"x[{off[i - 1] + j - 1}]" for j in range(1, s.n + 1)})
+            own = {"t": "t", f"u{i}": f"u[{i - 1}]"}
+            own.update({f"x{i}_{j}": f"x[{off[i - 1] + j - 1}]" for j in range(1, s.n + 1)})
+            slots = ChainMap(own, first)
             for j, e in enumerate(s.psi):
                 lines.append(f"    out[{off[i - 1] + j}] = {emit(e, slots)}")
         lines.append("    return out")

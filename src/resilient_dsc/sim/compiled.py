@@ -246,6 +246,7 @@ def integrate_compiled(
     *,
     signals=None,
     progress=None,
+    check_start=None,
 ) -> CompiledTrajectory:
     """Integrate ``loop`` on ``t_grid`` with the compiled driver.
 
@@ -255,6 +256,7 @@ def integrate_compiled(
     cause), plus the outputs u_i, y_i, phi_i and the per-subsystem metrics recorded by the
     driver (see :class:`CompiledTrajectory`).
 
+    ``check_start(X0)``: called with the closed-loop X(0) before the run (it may raise).
     ``signals``: names to store (None: all). ``progress(t, t_end, nfev)``: called between
     calls of the driver on pieces of the horizon (the run is split only when it is given;
     the steps are exactly those of one call).
@@ -275,6 +277,8 @@ def integrate_compiled(
     run_record = driver_entry(mod, opts.method, "run_record", threads > 1)
     fresh = not run_record.signatures
     N = loop.plant.N
+    if check_start is not None:
+        check_start(mod.initial_state(prep.S, prep.x0, t_grid[0]))
     start = time.perf_counter()
     rec = new_record_for(mod, t_grid, store, out_idx, N)
     band = SETTLING_THRESHOLD

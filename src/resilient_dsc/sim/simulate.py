@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 from dataclasses import dataclass, replace
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 
 import numpy as np
@@ -174,14 +174,17 @@ def simulate(
         backend = choice.backend
         if choice.method != opts.method:
             opts = replace(opts, method=choice.method)
-    X0 = loop.initial_state(float(t_grid[0]))
-    _require_finite_start(scenario, loop, X0)
+    check_start = partial(_require_finite_start, scenario, loop)
     if backend == "compiled":
         from .progress import reporter
 
         with reporter(progress) as report:
-            raw = _compiled_backend()(loop, t_grid, opts, signals=signals, progress=report)
+            raw = _compiled_backend()(
+                loop, t_grid, opts, signals=signals, progress=report, check_start=check_start
+            )
     else:
+        X0 = loop.initial_state(float(t_grid[0]))
+        check_start(X0)
         if signals is not None:
             raise InputError("signals: selecting signals needs backend='compiled'")
         from .progress import reporter
