@@ -114,3 +114,32 @@ def test_trees_are_what_the_parser_makes_of_the_texts():
         names = frozenset({f"x{i}_1", f"x{left}_1", f"x{right}_1"})
         assert spec.model.psi[1] == parse(spec.psi_text[1], names)
         assert spec.model.sensitivity == parse(spec.sensitivity_text, frozenset({"t"}))
+
+
+def test_parallel_twins_agree_with_the_serial_driver(monkeypatch):
+    """Loops above PARALLEL_MIN_STATES run the parallel twins of the driver: same steps and
+    the same result as the serial driver up to the rounding of the per-thread sums."""
+    from resilient_dsc.sim import compiled
+
+    sc = pendulum_ring(20, seed=2)
+    kw = {"backend": "compiled", "method": "DOP853", "rtol": 1e-8, "atol": 1e-10, "horizon": 2.0}
+    serial = simulate(sc, **kw)
+    monkeypatch.setattr(compiled, "PARALLEL_MIN_STATES", 10)
+    monkeypatch.setattr(compiled, "parallel_threads", lambda n: 2)  # even on one core
+    par = simulate(sc, **kw)
+    assert serial.stats["threads"] == 1 and par.stats["threads"] == 2
+    assert serial.ok and par.ok
+    assert abs(par.stats["nfev"] - serial.stats["nfev"]) <= 0.01 * serial.stats["nfev"]
+    for name in ("x1_1", "x20_2", "u7", "Pihat13", "y5", "phi20"):
+        np.testing.assert_allclose(par[name], serial[name], rtol=1e-6, atol=1e-9)
+    a, b = serial.summary(), par.summary()
+    assert [r["max_abs_u"] for r in a] == pytest.approx([r["max_abs_u"] for r in b], rel=1e-6)
+
+
+def test_a_large_compiled_run_never_builds_the_python_plant():
+    """The compiled path must not generate the reference path's Python functions of the plant
+    (they are O(N) source lines per call site and cost minutes for N = 10^4)."""
+    sc = pendulum_ring(100)
+    r = simulate(sc, backend="compiled", method="RK45", rtol=1e-6, atol=1e-9, horizon=0.05)
+    assert r.ok
+    assert "_functions" not in vars(sc.plant)
