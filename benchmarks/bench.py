@@ -18,8 +18,10 @@ Rows:
   error, not the tolerance). A ratio is marked "equal or better accuracy" only when our error
   is not larger (to 6 significant digits).
 * **batch**: ``simulate_batch`` of 1,000 Example 2 ``x0_scale`` variations, runs per second.
-* **sweep**: ``resilient_dsc.sweep.sweep`` of ``sweeps/example2_phi.toml`` on 2 workers, the
-  rate the sweep itself reports (``sweep.json``), and its share of the batch rate.
+* **sweep**: ``resilient_dsc.sweep.sweep`` of the grid and draws of
+  ``sweeps/example2_phi.toml`` at the batch row's settings (proposed controller, RK45 rtol
+  1e-6: 1,200 simulations) on 2 workers, the rate the sweep itself reports (``sweep.json``),
+  and its share of the batch rate.
 * **processes**: ``resilient-dsc run ring:10000 --no-plots --rtol 1e-6 --atol 1e-9`` (the
   batch row's accuracy; wall, peak RSS
   via ``/usr/bin/time -v`` when present), ``resilient-dsc run example1 --u-max 50 --no-plots``
@@ -203,20 +205,35 @@ def batch_row(runs: int, repeats: int) -> dict:
     }
 
 
+#: the sweep row's settings: the batch row's (proposed controller, RK45 rtol 1e-6), on the
+#: grid and draws of sweeps/example2_phi.toml (1,200 simulations)
+SWEEP_OVERRIDES = {"controllers": ["proposed"], "method": "RK45", "rtol": 1e-6, "atol": 1e-9}
+
+
 def sweep_row(batch_rate: float | None) -> dict:
-    """``sweep(sweeps/example2_phi.toml)`` on 2 workers; the rate it writes to sweep.json."""
-    what = "sweep sweeps/example2_phi.toml, 2 workers (rate as the sweep reports it)"
+    """The grid of ``sweeps/example2_phi.toml`` at the batch row's settings on 2 workers; the
+    rate the sweep writes to sweep.json."""
+    what = (
+        "sweep: sweeps/example2_phi.toml's grid, proposed controller, RK45 rtol 1e-6 (the batch "
+        "row's settings), 2 workers, rate as the sweep reports it"
+    )
     try:
+        import tomllib
+
+        import tomlkit
+
         from resilient_dsc.sweep import sweep
     except ImportError as exc:  # pragma: no cover - the sweep extra
         return {"what": what, "kind": "note", "note": f"not available: {exc}"}
+    spec = tomllib.loads((ROOT / "sweeps" / "example2_phi.toml").read_text())
+    spec.update(SWEEP_OVERRIDES)
     with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "example2_phi_rk45.toml"
+        path.write_text(tomlkit.dumps(spec))
         start = time.perf_counter()
-        table = sweep(
-            ROOT / "sweeps" / "example2_phi.toml", out=tmp, workers=2, progress=False, plots=False
-        )
+        table = sweep(path, out=Path(tmp) / "out", workers=2, progress=False, plots=False)
         wall = time.perf_counter() - start
-        meta = json.loads((Path(tmp) / "sweep.json").read_text())
+        meta = json.loads((Path(tmp) / "out" / "sweep.json").read_text())
     session = meta["sessions"][-1]
     rate = session.get("rows_per_s")
     return {
