@@ -179,3 +179,17 @@ def test_nonfinite_initial_state_names_the_field(tmp_path, capsys):
     assert len(err.splitlines()) == 1, err
     assert ": subsystems[1].controller: nubar1_2(0) = " in err, err
     assert "the initial state is not finite" in err, err
+
+
+def test_a_fault_time_beyond_the_float_range_is_one_line(tmp_path, capsys):
+    """An integer literal too large for a float in a fault field: one line, exit 2."""
+    text = CHAIN.format(x0="0.5", phi="1", controller=DOMINATION + "\nL = 2.0")
+    text += (
+        '[subsystems.fault]\ntype = "dropout"\ntime = 1'
+        + "0" * 400
+        + "\nperiod = 2\nduration = 0.5\n"
+    )
+    assert _run(tmp_path, text) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "subsystems[1].fault.time" in err, err
+    assert "is too large" in err, err

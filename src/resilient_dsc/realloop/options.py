@@ -140,7 +140,10 @@ def _raise(field: str, message: str):
 def _num(value, fld: str, fail: Fail, *, allow_inf: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         fail(fld, f"expected a number, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond the float range
+        fail(fld, f"the number {str(value)[:12]}... ({len(str(value))} digits) is too large")
     if math.isnan(v) or (math.isinf(v) and not allow_inf):
         fail(fld, f"must be finite, got {v}")
     return v

@@ -6,12 +6,16 @@ controller with that common L) reaches the horizon (state within 1e3, at most 3e
 right-hand-side calls at rtol 1e-7) and ends with max |x_{i,1}| <= 0.02 over the last 5 s for
 every i.** It is the fairest reading of [27]: the design it would give for ideal sensors,
 with no extra margin, then run against the corrupted outputs. The chosen L is stored in
-``SimulationResult.info["domination_L"]`` and printed with every result.
+``SimulationResult.info["domination_L"]`` and printed with every result. The rule stops with
+:class:`GainRuleError` at the first L whose linear modes (:func:`fastest_linear_mode`) alone
+would take an explicit integrator past the budget: every larger L is stiffer still.
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
+
+import numpy as np
 
 from ..control.gains import DominationGains
 from ..errors import SimulationError
@@ -41,6 +45,9 @@ RULE_RTOL = 1e-7  #: tolerances of the rule's nominal runs (looser than the defa
 RULE_ATOL = 1e-9
 RULE_BOUND = 1e3  #: a nominal run whose state passes this is not a stabilising design
 RULE_MAX_NFEV = 300_000  #: nor is one that needs more right-hand-side calls than this
+#: right-hand-side calls per unit of (time x |eigenvalue|) an explicit pair needs at least for
+#: stability (RK23: 3 calls per step over a stability interval of ~2.5; RK45 1.8, DOP853 2)
+EXPLICIT_CALLS_PER_STIFFNESS = 1.2
 
 
 class GainRuleError(SimulationError):
@@ -64,6 +71,15 @@ def choose_domination_L(scenario, grid: tuple[float, ...] = L_GRID) -> float:
             DominationGains(n=n, L=L, a=_own(s.controller, "a"), c=_own(s.controller, "c"))
             for n, s in zip(scenario.orders, scenario.subsystems, strict=True)
         ]
+        rho = fastest_linear_mode(gains)
+        need = EXPLICIT_CALLS_PER_STIFFNESS * nominal.horizon * rho
+        if need > RULE_MAX_NFEV:  # and every larger L is stiffer still (rho grows like L)
+            raise GainRuleError(
+                f"{scenario.name}: the nominal domination loop is too stiff for the gain rule "
+                f"from L = {L:g} on (linear modes up to {rho:.3g} 1/s: at least {need:.2g} "
+                f"right-hand-side calls, the rule allows {RULE_MAX_NFEV:,}); tried "
+                f"{tried or 'no smaller L'}; give L explicitly in the scenario"
+            )
         result = simulate(
             nominal.with_gains(gains),
             backend="reference",  # the rule's L as measured on the SciPy path
@@ -79,6 +95,17 @@ def choose_domination_L(scenario, grid: tuple[float, ...] = L_GRID) -> float:
         f"{scenario.name}: no L in {list(grid)} stabilises the nominal loop (phi = 1) under "
         "the domination controller; give L explicitly in the scenario"
     )
+
+
+def fastest_linear_mode(gains: list[DominationGains]) -> float:
+    """Largest |eigenvalue| of the linear part of the domination loop (docs/method.md §6):
+    observer and feedback poles, ``L`` times the roots of ``s^n + a_1 s^(n-1) + ... + a_n``
+    and of ``s^n + c_n s^(n-1) + ... + c_1``. A lower bound of the loop's stiffness."""
+    rho = 0.0
+    for g in gains:
+        for poly in ([1.0, *g.a], [1.0, *reversed(g.c)]):
+            rho = max(rho, g.L * float(np.max(np.abs(np.roots(poly)))))
+    return rho
 
 
 def _own(gains, name):
