@@ -47,41 +47,61 @@ def _phi(t, S, phi):
 
 
 @_inline
+def _law_of(S, i, y, s, ds):
+    """u_i of controller ``i`` at its state ``s`` and measurement ``y``; writes d s/dt into
+    ``ds`` (the controller's gains are its slice of ``CP``, see :mod:`.system`)."""
+    si = S[6]
+    CP = S[7]
+    n = si[i, 0]
+    o = si[i, 5]
+    if si[i, 4] == 0:
+        return dsc_rhs(
+            n,
+            CP[o],
+            CP[o + 5 : o + 5 + n],
+            CP[o + 5 + n : o + 5 + 2 * n],
+            CP[o + 5 + 2 * n : o + 4 + 3 * n],
+            CP[o + 1],
+            CP[o + 2],
+            CP[o + 3],
+            CP[o + 4 + 3 * n : o + 4 + 4 * n],
+            y,
+            s,
+            ds,
+        )
+    return domination_rhs(n, CP[o], CP[o + 1 : o + 1 + n], CP[o + 1 + n : o + 1 + 2 * n], y, s, ds)
+
+
+@_inline
+def _law_init_of(S, i, y0, s):
+    """Controller ``i``'s state from its first measurement ``y0`` (docs/method.md §3)."""
+    si = S[6]
+    CP = S[7]
+    n = si[i, 0]
+    o = si[i, 5]
+    if si[i, 4] == 0:
+        dsc_init(
+            n,
+            CP[o],
+            CP[o + 5 : o + 5 + n],
+            CP[o + 5 + n : o + 5 + 2 * n],
+            y0,
+            CP[o + 4 + 4 * n : o + 4 + 5 * n],
+            CP[o + 4],
+            s,
+        )
+    else:
+        domination_init(n, CP[o + 1 + 2 * n : o + 1 + 3 * n], s)
+
+
+@_inline
 def _controllers(X, dX, S, u, phi):
     """u_i and d(controller state)/dt for every subsystem, from y_i = phi_i x_{i,1} only."""
     si = S[6]
-    CP = S[7]
     for i in prange(si.shape[0]):  # parallel in the *_par twins
-        n = si[i, 0]
         a = si[i, 2]
         e = si[i, 3]
-        o = si[i, 5]
-        y = phi[i] * X[si[i, 1]]
-        if si[i, 4] == 0:
-            u[i] = dsc_rhs(
-                n,
-                CP[o],
-                CP[o + 5 : o + 5 + n],
-                CP[o + 5 + n : o + 5 + 2 * n],
-                CP[o + 5 + 2 * n : o + 4 + 3 * n],
-                CP[o + 1],
-                CP[o + 2],
-                CP[o + 3],
-                CP[o + 4 + 3 * n : o + 4 + 4 * n],
-                y,
-                X[a:e],
-                dX[a:e],
-            )
-        else:
-            u[i] = domination_rhs(
-                n,
-                CP[o],
-                CP[o + 1 : o + 1 + n],
-                CP[o + 1 + n : o + 1 + 2 * n],
-                y,
-                X[a:e],
-                dX[a:e],
-            )
+        u[i] = _law_of(S, i, phi[i] * X[si[i, 1]], X[a:e], dX[a:e])
 
 
 @_inline
@@ -136,30 +156,13 @@ def _outputs_call(t, X, dX, S, u, phi):
 def _initial_state(t0, x0, S, X):
     """X(0): plant x0, controllers initialised from their own y_i(0) (docs/method.md §3)."""
     si = S[6]
-    CP = S[7]
     N = si.shape[0]
     phi = np.empty(N)
     _phi(t0, S, phi)
     for k in range(x0.size):
         X[k] = x0[k]
     for i in range(N):
-        n = si[i, 0]
-        a = si[i, 2]
-        e = si[i, 3]
-        o = si[i, 5]
-        if si[i, 4] == 0:
-            dsc_init(
-                n,
-                CP[o],
-                CP[o + 5 : o + 5 + n],
-                CP[o + 5 + n : o + 5 + 2 * n],
-                phi[i] * x0[si[i, 1]],
-                CP[o + 4 + 4 * n : o + 4 + 5 * n],
-                CP[o + 4],
-                X[a:e],
-            )
-        else:
-            domination_init(n, CP[o + 1 + 2 * n : o + 1 + 3 * n], X[a:e])
+        _law_init_of(S, i, phi[i] * x0[si[i, 1]], X[si[i, 2] : si[i, 3]])
 
 
 @_inline
@@ -175,6 +178,52 @@ def _first_bad(v):
         if not math.isfinite(v[k]):
             return k
     return -1
+
+
+@_inline
+def _first_step(t, t_end, y, f, k1, ytmp, S, u, phi, rtol, atol, max_step, err_order):
+    """f(t, y) into ``f`` and SciPy's ``select_initial_step`` (Hairer II.4), with ``k1`` and
+    ``ytmp`` as scratch; returns ``(h_abs, RHS calls, status, fail index, time, value)``."""
+    n = y.size
+    calls = 0
+    h_abs = 0.0
+    status, fidx, ftime, fval = ST_OK, -1, math.nan, math.nan
+    if t_end > t:
+        _rhs_call(t, y, f, S, u, phi)
+        calls += 1
+        bad = _first_bad(f)
+        if bad >= 0:
+            status, fidx, ftime, fval = ST_NONFINITE, bad, t, f[bad]
+    if t_end > t and status == ST_OK:
+        interval = t_end - t
+        d0 = 0.0
+        d1 = 0.0
+        for q in range(n):
+            sc = atol + abs(y[q]) * rtol
+            d0 += (y[q] / sc) ** 2
+            d1 += (f[q] / sc) ** 2
+        d0 = math.sqrt(d0 / n)
+        d1 = math.sqrt(d1 / n)
+        h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+        h0 = min(h0, interval)
+        for q in range(n):
+            ytmp[q] = y[q] + h0 * f[q]
+        _rhs_call(t + h0, ytmp, k1, S, u, phi)
+        calls += 1
+        bad = _first_bad(k1)
+        if bad >= 0:
+            status, fidx, ftime, fval = ST_NONFINITE, bad, t + h0, k1[bad]
+        d2 = 0.0
+        for q in range(n):
+            sc = atol + abs(y[q]) * rtol
+            d2 += ((k1[q] - f[q]) / sc) ** 2
+        d2 = math.sqrt(d2 / n) / h0
+        if d1 <= 1e-15 and d2 <= 1e-15:
+            h1 = max(1e-6, h0 * 1e-3)
+        else:
+            h1 = (0.01 / max(d1, d2)) ** (1.0 / (err_order + 1.0))
+        h_abs = min(100.0 * h0, h1, interval, max_step)
+    return h_abs, calls, status, fidx, ftime, fval
 
 
 @_inline
@@ -358,41 +407,10 @@ def integrate_carry(
         t = t_grid[0]
         _sample(t, y, S, 0, rec, u, phi, scratch, band)
         filled = 1
-        if t_end > t:
-            _rhs_call(t, y, f, S, u, phi)
-            nfev += 1
-            bad = _first_bad(f)
-            if bad >= 0:
-                status, fidx, ftime, fval = ST_NONFINITE, bad, t, f[bad]
-        if t_end > t and status == ST_OK:  # select_initial_step (SciPy, Hairer II.4)
-            interval = t_end - t
-            d0 = 0.0
-            d1 = 0.0
-            for q in range(n):
-                sc = atol + abs(y[q]) * rtol
-                d0 += (y[q] / sc) ** 2
-                d1 += (f[q] / sc) ** 2
-            d0 = math.sqrt(d0 / n)
-            d1 = math.sqrt(d1 / n)
-            h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-            h0 = min(h0, interval)
-            for q in range(n):
-                ytmp[q] = y[q] + h0 * f[q]
-            _rhs_call(t + h0, ytmp, K[1], S, u, phi)
-            nfev += 1
-            bad = _first_bad(K[1])
-            if bad >= 0:
-                status, fidx, ftime, fval = ST_NONFINITE, bad, t + h0, K[1, bad]
-            d2 = 0.0
-            for q in range(n):
-                sc = atol + abs(y[q]) * rtol
-                d2 += ((K[1, q] - f[q]) / sc) ** 2
-            d2 = math.sqrt(d2 / n) / h0
-            if d1 <= 1e-15 and d2 <= 1e-15:
-                h1 = max(1e-6, h0 * 1e-3)
-            else:
-                h1 = (0.01 / max(d1, d2)) ** (1.0 / (err_order + 1.0))
-            h_abs = min(100.0 * h0, h1, interval, max_step)
+        h_abs, calls, status, fidx, ftime, fval = _first_step(
+            t, t_end, y, f, K[1], ytmp, S, u, phi, rtol, atol, max_step, err_order
+        )
+        nfev += calls
     elif status != ST_OK:
         return
     while t_end > t and status == ST_OK and t < t_stop:

@@ -178,41 +178,10 @@ def rosenbrock_carry(
         t = t_grid[0]
         _sample(t, y, S, 0, rec, u, phi, scratch, band)
         filled = 1
-        if t_end > t:
-            _rhs_call(t, y, f, S, u, phi)
-            nfev += 1
-            bad = _first_bad(f)
-            if bad >= 0:
-                status, fidx, ftime, fval = ST_NONFINITE, bad, t, f[bad]
-        if t_end > t and status == ST_OK:  # select_initial_step (SciPy, Hairer II.4)
-            interval = t_end - t
-            d0 = 0.0
-            d1 = 0.0
-            for q in range(n):
-                sc = atol + abs(y[q]) * rtol
-                d0 += (y[q] / sc) ** 2
-                d1 += (f[q] / sc) ** 2
-            d0 = math.sqrt(d0 / n)
-            d1 = math.sqrt(d1 / n)
-            h0 = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
-            h0 = min(h0, interval)
-            for q in range(n):
-                ytmp[q] = y[q] + h0 * f[q]
-            _rhs_call(t + h0, ytmp, K, S, u, phi)
-            nfev += 1
-            bad = _first_bad(K)
-            if bad >= 0:
-                status, fidx, ftime, fval = ST_NONFINITE, bad, t + h0, K[bad]
-            d2 = 0.0
-            for q in range(n):
-                sc = atol + abs(y[q]) * rtol
-                d2 += ((K[q] - f[q]) / sc) ** 2
-            d2 = math.sqrt(d2 / n) / h0
-            if d1 <= 1e-15 and d2 <= 1e-15:
-                h1 = max(1e-6, h0 * 1e-3)
-            else:
-                h1 = (0.01 / max(d1, d2)) ** (1.0 / (err_order + 1.0))
-            h_abs = min(100.0 * h0, h1, interval, max_step)
+        h_abs, calls, status, fidx, ftime, fval = _first_step(
+            t, t_end, y, f, K, ytmp, S, u, phi, rtol, atol, max_step, err_order
+        )
+        nfev += calls
     elif status != ST_OK:
         return
     while t_end > t and status == ST_OK and t < t_stop:

@@ -89,50 +89,15 @@ def _quantise(v, q):
 
 @_jit
 def _law(S, i, y, s, ds):
-    """u_i of controller ``i`` at state ``s`` and measurement ``y``; writes d s/dt into ``ds``
-    (the slicing of ``_controllers``)."""
-    si = S[6]
-    CP = S[7]
-    n = si[i, 0]
-    o = si[i, 5]
-    if si[i, 4] == 0:
-        return dsc_rhs(
-            n,
-            CP[o],
-            CP[o + 5 : o + 5 + n],
-            CP[o + 5 + n : o + 5 + 2 * n],
-            CP[o + 5 + 2 * n : o + 4 + 3 * n],
-            CP[o + 1],
-            CP[o + 2],
-            CP[o + 3],
-            CP[o + 4 + 3 * n : o + 4 + 4 * n],
-            y,
-            s,
-            ds,
-        )
-    return domination_rhs(n, CP[o], CP[o + 1 : o + 1 + n], CP[o + 1 + n : o + 1 + 2 * n], y, s, ds)
+    """u_i of controller ``i`` at state ``s`` and measurement ``y`` (the driver's
+    ``_law_of`` behind a real call); writes d s/dt into ``ds``."""
+    return _law_of(S, i, y, s, ds)
 
 
 @_jit
 def _law_init(S, i, y0, s):
-    """Controller ``i``'s state from its first measurement (the slicing of ``_initial_state``)."""
-    si = S[6]
-    CP = S[7]
-    n = si[i, 0]
-    o = si[i, 5]
-    if si[i, 4] == 0:
-        dsc_init(
-            n,
-            CP[o],
-            CP[o + 5 : o + 5 + n],
-            CP[o + 5 + n : o + 5 + 2 * n],
-            y0,
-            CP[o + 4 + 4 * n : o + 4 + 5 * n],
-            CP[o + 4],
-            s,
-        )
-    else:
-        domination_init(n, CP[o + 1 + 2 * n : o + 1 + 3 * n], s)
+    """Controller ``i``'s state from its first measurement (the driver's ``_law_init_of``)."""
+    _law_init_of(S, i, y0, s)
 
 
 @_jit
