@@ -227,6 +227,52 @@ def _first_step(t, t_end, y, f, k1, ytmp, S, u, phi, rtol, atol, max_step, err_o
 
 
 @_inline
+def _save_carry(
+    C,
+    Y,
+    y,
+    t,
+    h_abs,
+    nfev,
+    steps,
+    rejected,
+    filled,
+    status,
+    fidx,
+    ftime,
+    fval,
+    S,
+    rec,
+    u,
+    phi,
+    scratch,
+    band,
+):
+    """End of a piece: the failure state as the last row (if any), the state into ``Y`` and
+    the counters into the carry ``C`` (shared by every integrator of the module)."""
+    if status != ST_OK:
+        rows = filled
+        if t > rec[0][filled - 1]:  # keep the failure state as the last row
+            _sample(t, y, S, filled, rec, u, phi, scratch, band)
+            rows = filled + 1
+        C[C_ROWS] = rows
+    else:
+        C[C_ROWS] = filled
+    for q in range(y.size):
+        Y[q] = y[q]
+    C[C_T] = t
+    C[C_H] = h_abs
+    C[C_NFEV] = nfev
+    C[C_STEPS] = steps
+    C[C_REJ] = rejected
+    C[C_FILLED] = filled
+    C[C_STATUS] = status
+    C[C_FIDX] = fidx
+    C[C_FTIME] = ftime
+    C[C_FVAL] = fval
+
+
+@_inline
 def _combine(out, y, K, a, rows, h):
     """``out = y + h sum_{r < rows} a[r] K[r]`` (a Runge-Kutta stage): the sum runs in
     ``r`` order as a scalar loop would (same rounding), but row by row, streaming contiguous
@@ -569,26 +615,27 @@ def integrate_carry(
             break
         if t >= t_end:
             break
-    if status != ST_OK:
-        rows = filled
-        if t > rec[0][filled - 1]:  # keep the failure state as the last row
-            _sample(t, y, S, filled, rec, u, phi, scratch, band)
-            rows = filled + 1
-        C[C_ROWS] = rows
-    else:
-        C[C_ROWS] = filled
-    for q in range(n):
-        Y[q] = y[q]
-    C[C_T] = t
-    C[C_H] = h_abs
-    C[C_NFEV] = nfev
-    C[C_STEPS] = steps
-    C[C_REJ] = rejected_steps
-    C[C_FILLED] = filled
-    C[C_STATUS] = status
-    C[C_FIDX] = fidx
-    C[C_FTIME] = ftime
-    C[C_FVAL] = fval
+    _save_carry(
+        C,
+        Y,
+        y,
+        t,
+        h_abs,
+        nfev,
+        steps,
+        rejected_steps,
+        filled,
+        status,
+        fidx,
+        ftime,
+        fval,
+        S,
+        rec,
+        u,
+        phi,
+        scratch,
+        band,
+    )
 
 
 @_jit

@@ -330,26 +330,27 @@ def rosenbrock_carry(
             age = -1  # rebuilt at the start of the next step
         if t >= t_end:
             break
-    if status != ST_OK:
-        rows = filled
-        if t > rec[0][filled - 1]:  # keep the failure state as the last row
-            _sample(t, y, S, filled, rec, u, phi, scratch, band)
-            rows = filled + 1
-        C[C_ROWS] = rows
-    else:
-        C[C_ROWS] = filled
-    for q in range(n):
-        Y[q] = y[q]
-    C[C_T] = t
-    C[C_H] = h_abs
-    C[C_NFEV] = nfev
-    C[C_STEPS] = steps
-    C[C_REJ] = rejected_steps
-    C[C_FILLED] = filled
-    C[C_STATUS] = status
-    C[C_FIDX] = fidx
-    C[C_FTIME] = ftime
-    C[C_FVAL] = fval
+    _save_carry(
+        C,
+        Y,
+        y,
+        t,
+        h_abs,
+        nfev,
+        steps,
+        rejected_steps,
+        filled,
+        status,
+        fidx,
+        ftime,
+        fval,
+        S,
+        rec,
+        u,
+        phi,
+        scratch,
+        band,
+    )
     C[C_JAGE] = age
     C[C_LASTREJ] = 1.0 if last_rejected else 0.0
 
