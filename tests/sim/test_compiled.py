@@ -9,6 +9,7 @@ cached on disk (``$RESILIENT_DSC_CACHE``), so only the first run on a machine co
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -211,34 +212,94 @@ def test_random_smooth_scenarios_agree(sc):
         assert max_diff(fast, ref) < SIGNAL_TOL
 
 
-# ----------------------------------------------------------------------------- code generation
-def test_generated_source_contains_only_emitted_code(example2):
+# ----------------------------------------------------------------------------- plant as data
+def test_plant_is_data_programs_and_tables(example2):
     psi = codegen.psi_groups(example2.plant)
     phi = codegen.phi_groups(example2.plant)
-    src = codegen.plant_source(psi, phi)
-    assert "eval" not in src and "exec" not in src
     # (g/l_m) folded to one parameter with the reference path's own arithmetic
     coupled = [g for g in psi if g.n_foreign == 1]
     assert coupled[0].floats[0][0] == 9.8 / 9.0
     # three different sensitivities -> three phi shapes, psi_{i,1} = 0 shared by all
     assert len(phi) == 3
     assert any(len(g.ints) == 3 and g.floats == [[0.0]] * 3 for g in psi)
+    # programs hold only opcodes of the evaluator and small integer arguments
+    ops = set(codegen.OPCODES.values())
+    for g in psi + phi:
+        assert all(op in ops for op in g.program[0::2])
 
 
-def test_module_is_keyed_by_source_and_cached(example2, tmp_path, monkeypatch):
+def test_engine_module_is_one_for_every_plant(example2, tmp_path, monkeypatch):
+    """The engine's source names no plant: example 1, example 2 and a ring share it."""
+    from resilient_dsc.sim.compiled import compile_plant
+
     monkeypatch.setenv("RESILIENT_DSC_CACHE", str(tmp_path))
     assert cache_dir() == tmp_path / "compiled"
-    src = module_source(
-        codegen.plant_source(codegen.psi_groups(example2.plant), codegen.phi_groups(example2.plant))
+    src = module_source()
+    assert "laws.py + jitlaws.py" in src and "def psi_all" in src
+    assert "eval(" not in src and "exec(" not in src
+    compile_plant.cache_clear()
+    try:
+        mods = {compile_plant(load_scenario(n).plant).module for n in ("example1", "example2")}
+        assert len(mods) == 1
+        assert Path(next(iter(mods)).__file__).read_text() == src
+    finally:
+        compile_plant.cache_clear()
+
+
+_FUNCS = ["sin", "cos", "tan", "exp", "log", "sqrt", "abs", "tanh", "sinh", "cosh", "atan"]
+_FUNCS += ["sign", "ln"]
+_CTRL = {"controller": {"type": "domination", "L": 2.0}}
+
+
+@st.composite
+def _expressions(draw, depth=0):
+    """Random expression text over x1_1, x1_2, x2_1, u1, t and every function of the grammar."""
+    leaf = st.sampled_from(["x1_1", "x1_2", "x2_1", "u1", "t", "0.7", "2.5", "(-1.3)"])
+    if depth >= 3 or draw(st.booleans()):
+        return draw(leaf)
+    kind = draw(st.sampled_from(["bin", "pow", "fun", "fun2", "neg"]))
+    a = draw(_expressions(depth + 1))
+    if kind == "neg":
+        return f"(-{a})"
+    if kind == "fun":
+        return f"{draw(st.sampled_from(_FUNCS))}({a})"
+    b = draw(_expressions(depth + 1))
+    if kind == "fun2":
+        return f"{draw(st.sampled_from(['atan2', 'min', 'max']))}({a}, {b})"
+    if kind == "pow":
+        return f"({a})^{draw(st.sampled_from(['1', '2', '3', '4', '0.5', '1.5']))}"
+    return f"({a} {draw(st.sampled_from(['+', '-', '*', '/']))} {b})"
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_expressions(), st.floats(-2, 2), st.floats(-2, 2), st.floats(-2, 2), st.floats(-3, 3))
+def test_evaluator_matches_the_reference_interpreter(text, x11, x12, x21, u1):
+    """psi_{1,2} as a program on the compiled evaluator == expr.evaluate (same IEEE ops)."""
+    from resilient_dsc.scenarios.expr import evaluate
+    from resilient_dsc.sim.compiled import compile_plant
+
+    sc = scenario_from_dict(
+        {
+            "name": "evaluator",
+            "subsystems": [
+                {"x0": [0.1, 0.0], "sensitivity": "1", "psi": ["0", text], **_CTRL},
+                {"x0": [0.2, 0.0], "sensitivity": "1", "psi": ["0", "0"], **_CTRL},
+            ],
+        }
     )
-    other = module_source(
-        codegen.plant_source(
-            codegen.psi_groups(load_scenario("example1").plant),
-            codegen.phi_groups(load_scenario("example1").plant),
-        )
-    )
-    assert src != other
-    assert "laws.py + jitlaws.py" in src
+    cp = compile_plant(sc.plant)
+    x = np.array([x11, x12, x21, 0.0])
+    u = np.array([u1, 0.0])
+    out = np.full(4, np.nan)
+    t = 0.3
+    cp.module._psi_call(t, x, u, out, cp.psi.it, cp.psi.ft, cp.psi.meta)
+    env = {"x1_1": x11, "x1_2": x12, "x2_1": x21, "x2_2": 0.0, "u1": u1, "t": t}
+    want = evaluate(sc.plant.subsystems[0].psi[1], env)
+    got = out[1]
+    if math.isnan(want):
+        assert math.isnan(got)
+    else:
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-12), text
 
 
 def test_resolve_then_compile_uses_the_law_functions():

@@ -2,9 +2,10 @@
 
 ``simulate(..., backend="compiled")`` calls :func:`integrate_compiled`. What gets compiled:
 
-* the plant psi_{i,j} and phi_i(t), generated from the scenario's safe expression trees
-  (:mod:`._fast.codegen`: one loop per distinct expression shape, numbers and neighbour
-  indices in tables, so interconnections are sparse and N = 10^4 compiles as fast as N = 3);
+* the plant psi_{i,j} and phi_i(t): an evaluator of the programs that :mod:`._fast.codegen`
+  makes of the scenario's safe expression trees (one program per distinct expression shape,
+  numbers and neighbour indices in tables, so interconnections are sparse); a plant is data
+  and compiles nothing;
 * the local controllers: the functions of :mod:`resilient_dsc.control.laws` themselves
   (``dsc_rhs``, ``dsc_init``, ``domination_rhs``), compiled by Numba — the same code the
   reference path runs;
@@ -12,9 +13,9 @@
   re-implemented in Numba with SciPy's step-size control, error norms and dense output, and the
   reference path's checks (divergence bound, non-finite values, RHS budget, partial trajectory).
 
-Compiled artefacts are cached on disk keyed by a hash of the generated source (see
-:mod:`._fast.modules`): the first run of a new expression shape compiles (a few seconds), later
-processes load the machine code.
+The engine is one module, cached on disk keyed by a hash of its source (see
+:mod:`._fast.modules`): it compiles once per engine and Numba version (each entry point on its
+first call), and every plant of every later process loads the same machine code.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.plant import Plant
 from ._fast import codegen
-from ._fast.modules import load_module, module_source
+from ._fast.modules import engine_module
 from ._fast.rosenbrock import check_dense_size, driver_entry
 from ._fast.system import (
     COMPILED_METHODS,
@@ -56,7 +57,7 @@ STATUS_CODES: dict[int, tuple[str, str | None]] = {
 
 @dataclass(frozen=True)
 class CompiledPlant:
-    """A plant's generated module and its tables."""
+    """The engine module and a plant's tables."""
 
     module: ModuleType
     psi: codegen.PlantTables
@@ -66,10 +67,10 @@ class CompiledPlant:
 
 @lru_cache(maxsize=16)
 def compile_plant(plant: Plant) -> CompiledPlant:
-    """Generate (or fetch from the disk cache) the compiled module of ``plant``."""
+    """The engine module (compiled once, from the disk cache) and the tables of ``plant``."""
     psi_g = codegen.psi_groups(plant)
     phi_g = codegen.phi_groups(plant)
-    module = load_module(module_source(codegen.plant_source(psi_g, phi_g)))
+    module = engine_module()
     return CompiledPlant(
         module, codegen.tables(psi_g), codegen.tables(phi_g), len(psi_g) + len(phi_g)
     )
