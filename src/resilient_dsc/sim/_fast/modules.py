@@ -30,7 +30,7 @@ from ...control import laws
 
 CACHE_ENV = "RESILIENT_DSC_CACHE"
 
-_HEADER = '''"""The compiled engine of resilient_dsc.sim._fast (generated from its sources). Do not edit."""
+_HEADER = '''"""The compiled engine of resilient_dsc.sim._fast (made from its sources)."""
 # key: numba {numba}, laws.py + jitlaws.py {laws}
 import math
 import types

@@ -135,7 +135,8 @@ def phi_all(t, phi, it, ft, meta):
         M, io, stride, fo, npar, po, n_ops, depth = meta[s]
         for r in prange(M):
             k = io + r * stride
-            phi[it[k]] = _run_program(t, phi, phi, it, ft, po, n_ops, k, fo + r * npar, stk, r * depth)
+            q = fo + r * npar
+            phi[it[k]] = _run_program(t, phi, phi, it, ft, po, n_ops, k, q, stk, r * depth)
 
 
 @_jit
