@@ -78,7 +78,7 @@ def _prepared(plant: Plant, gains: list, u_max: np.ndarray):
 
 def _hold_system(S: tuple, N: int) -> tuple:
     """``S`` with its own HOLD array (the sampled run writes into it)."""
-    return (*S[:10], np.zeros(N + 1))
+    return S._replace(hold=np.zeros(N + 1))
 
 
 # ----------------------------------------------------------------------------- sampled data
@@ -242,7 +242,7 @@ def integrate_device_compiled(
     progress=None,
     plant: Plant | None = None,
 ):
-    """Continuous-time loop with saturation ``S[9]`` and faults on the compiled driver
+    """Continuous-time loop with saturation ``S.u_max`` and faults on the compiled driver
     (``plant``: the plant to compile, default ``loop.plant``; the faulted one of
     :func:`faulted_plant`), run in pieces of ~0.2 s so that a run whose step size collapses
     (the loop turned stiff: explicit Runge-Kutta steps are capped by stability) ends as
@@ -387,7 +387,7 @@ def _row_at(mod, S, t: float, Y: np.ndarray, N: int) -> dict:
     dX = np.empty(Y.size)
     u, phi = np.zeros(N), np.zeros(N)
     mod._rhs_call(t, Y, dX, S, u, phi)
-    si = S[6]
+    si = S.layout
     return {"u": u, "phi": phi, "y": np.array([phi[i] * Y[si[i, 1]] for i in range(N)])}
 
 

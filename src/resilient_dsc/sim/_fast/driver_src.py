@@ -7,18 +7,20 @@ functions ``dsc_rhs``, ``dsc_init``, ``domination_rhs``, ``domination_init`` of
 :mod:`resilient_dsc.control.laws` (the single source of the control law, compiled here by
 Numba) and of ``_jit``/``_jit_parallel``/``np``/``math``/``prange``.
 
-System tuple ``S`` (all NumPy arrays, see :mod:`.system`)::
+System ``S``: a :class:`~resilient_dsc.sim._fast.system.System`, a named tuple of NumPy
+arrays (see :mod:`.system`)::
 
-    S[0:3]  psi tables (it, ft, meta)        S[3:6]  phi tables (it, ft, meta)
-    S[6]    sysint (N, 6): n_i, plant offset, controller start, controller end, kind, CP offset
-    S[7]    CP: controller parameters
-    S[8]    PH (N, 4): per-subsystem sensitivity override ``[mode, a, w, p]``: mode 0 scales
-            the scenario's phi_i about 1 by ``a`` (a = 1: unchanged); mode 1 replaces it by
-            ``1 + a sin(w t + p)`` (the sweep and tuning axes)
-    S[9]    UMAX (N,): actuator limit, the plant gets ``sat(u_i)`` at ``UMAX[i]`` (inf: none);
+    S.psi_ints, S.psi_floats, S.psi_meta    the psi programs and tables (see .codegen)
+    S.phi_ints, S.phi_floats, S.phi_meta    the phi programs and tables
+    S.layout (N, 6): n_i, plant offset, controller start, controller end, kind, CP offset
+    S.controller_params: the controllers' parameters ``CP``
+    S.phi_overrides (N, 4): per-subsystem sensitivity override ``[mode, a, w, p]``: mode 0
+            scales the scenario's phi_i about 1 by ``a`` (a = 1: unchanged); mode 1 replaces it
+            by ``1 + a sin(w t + p)`` (the sweep and tuning axes)
+    S.u_max (N,): actuator limit, the plant gets ``sat(u_i)`` at ``u_max[i]`` (inf: none);
             each controller's observer keeps its commanded u_i
-    S[10]   HOLD (N + 1,): ``HOLD[0] = 0`` continuous-time controllers; ``HOLD[0] = 1`` the
-            sampled-data hold: u_i = ``HOLD[1 + i]`` (already saturated) and the controller
+    S.hold (N + 1,): ``hold[0] = 0`` continuous-time controllers; ``hold[0] = 1`` the
+            sampled-data hold: u_i = ``hold[1 + i]`` (already saturated) and the controller
             states stay constant (zero derivative) between samples
 
 Integrator: SciPy's explicit Runge-Kutta pairs (RK23, RK45, DOP853) with SciPy's semantics
@@ -35,10 +37,28 @@ ST_OK, ST_DIVERGED, ST_NONFINITE, ST_SMALL_STEP, ST_NFEV, ST_NONFINITE_STATE = 0
 
 
 @_inline
+def _run_system(S, cp, ph):
+    """``S`` with one run's controller parameters and sensitivity overrides (batch runs)."""
+    return System(
+        S.psi_ints,
+        S.psi_floats,
+        S.psi_meta,
+        S.phi_ints,
+        S.phi_floats,
+        S.phi_meta,
+        S.layout,
+        cp,
+        ph,
+        S.u_max,
+        S.hold,
+    )
+
+
+@_inline
 def _phi(t, S, phi):
-    """phi_i(t) of (1), with the per-subsystem override ``S[8]`` (batch variations)."""
-    phi_all(t, phi, S[3], S[4], S[5])
-    ph = S[8]
+    """phi_i(t) of (1), with the per-subsystem override ``S.phi_overrides`` (batch variations)."""
+    phi_all(t, phi, S.phi_ints, S.phi_floats, S.phi_meta)
+    ph = S.phi_overrides
     for i in range(phi.size):
         if ph[i, 0] == 1.0:
             phi[i] = 1.0 + ph[i, 1] * math.sin(ph[i, 2] * t + ph[i, 3])
@@ -50,8 +70,8 @@ def _phi(t, S, phi):
 def _law_of(S, i, y, s, ds):
     """u_i of controller ``i`` at its state ``s`` and measurement ``y``; writes d s/dt into
     ``ds`` (the controller's gains are its slice of ``CP``, see :mod:`.system`)."""
-    si = S[6]
-    CP = S[7]
+    si = S.layout
+    CP = S.controller_params
     n = si[i, 0]
     o = si[i, 5]
     if si[i, 4] == 0:
@@ -75,8 +95,8 @@ def _law_of(S, i, y, s, ds):
 @_inline
 def _law_init_of(S, i, y0, s):
     """Controller ``i``'s state from its first measurement ``y0`` (docs/method.md §3)."""
-    si = S[6]
-    CP = S[7]
+    si = S.layout
+    CP = S.controller_params
     n = si[i, 0]
     o = si[i, 5]
     if si[i, 4] == 0:
@@ -97,7 +117,7 @@ def _law_init_of(S, i, y0, s):
 @_inline
 def _controllers(X, dX, S, u, phi):
     """u_i and d(controller state)/dt for every subsystem, from y_i = phi_i x_{i,1} only."""
-    si = S[6]
+    si = S.layout
     for i in prange(si.shape[0]):  # parallel in the *_par twins
         a = si[i, 2]
         e = si[i, 3]
@@ -109,16 +129,16 @@ def _outputs(t, X, dX, S, u, phi):
     """phi_i(t), the inputs u_i the plant gets (saturated) and, for continuous-time
     controllers, d(controller state)/dt: every part of :func:`_rhs` but the plant's."""
     _phi(t, S, phi)
-    hold = S[10]
+    hold = S.hold
     if hold[0] == 0.0:
         _controllers(X, dX, S, u, phi)
     else:  # sampled-data hold: u_i held, controller states frozen between samples
-        si = S[6]
+        si = S.layout
         for k in range(si[0, 2], si[si.shape[0] - 1, 3]):
             dX[k] = 0.0
         for i in range(u.size):
             u[i] = hold[1 + i]
-    umax = S[9]
+    umax = S.u_max
     for i in range(u.size):  # actuator saturation: the plant gets sat(u_i)
         if u[i] > umax[i]:
             u[i] = umax[i]
@@ -130,8 +150,8 @@ def _outputs(t, X, dX, S, u, phi):
 def _rhs(t, X, dX, S, u, phi):
     """dX/dt of the closed loop (same layout and order of operations as ClosedLoop.rhs)."""
     _outputs(t, X, dX, S, u, phi)
-    psi_all(t, X, u, dX, S[0], S[1], S[2])
-    si = S[6]
+    psi_all(t, X, u, dX, S.psi_ints, S.psi_floats, S.psi_meta)
+    si = S.layout
     for i in range(si.shape[0]):
         n = si[i, 0]
         b = si[i, 1]
@@ -155,7 +175,7 @@ def _outputs_call(t, X, dX, S, u, phi):
 @_jit
 def _initial_state(t0, x0, S, X):
     """X(0): plant x0, controllers initialised from their own y_i(0) (docs/method.md §3)."""
-    si = S[6]
+    si = S.layout
     N = si.shape[0]
     phi = np.empty(N)
     _phi(t0, S, phi)
@@ -315,7 +335,7 @@ def _sample(t, y, S, row, rec, u, phi, scratch, band):
     if not (metrics or u_idx.size > 0 or y_idx.size > 0 or phi_idx.size > 0):
         return
     _outputs_call(t, y, scratch, S, u, phi)
-    si = S[6]
+    si = S.layout
     for m in range(u_idx.size):
         U[row, m] = u[u_idx[m]]
     for m in range(y_idx.size):
@@ -424,7 +444,7 @@ def integrate_carry(
     error_order)``. Updates the carry in place (rows past ``C[C_ROWS]`` are unused)."""
     dop, A, B, CC, E, E3, E5, P, DD, AX, CX, n_stages, err_order = tab
     n = Y.size
-    N = S[6].shape[0]
+    N = S.layout.shape[0]
     u = np.zeros(N)
     phi = np.zeros(N)
     scratch = np.empty(n)
@@ -641,7 +661,7 @@ def integrate_carry(
 @_jit
 def initial_state(S, x0, t0):
     """The full closed-loop X(0) from the plant ``x0`` (controllers initialised inside)."""
-    X0 = np.empty(S[6][S[6].shape[0] - 1, 3])
+    X0 = np.empty(S.layout[S.layout.shape[0] - 1, 3])
     _initial_state(t0, x0, S, X0)
     return X0
 
@@ -664,7 +684,7 @@ def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, 
     rejected, y_last)``; ``U`` (rows, N) holds u_i only with ``want_u``; rows past ``rows``
     are unused. Built on :func:`integrate_carry` (same steps).
     """
-    N = S[6].shape[0]
+    N = S.layout.shape[0]
     none = np.empty(0, dtype=np.int64)
     every = np.arange(N) if want_u else none
     rec = new_record(t_grid.size, store_idx.size, store_idx, every, none, none, N, 0)
@@ -713,7 +733,7 @@ def run_batch(S, x0s, CPs, PHs, t_grid, rtol, atol, max_step, bound, max_nfev, t
     sensitivity overrides ``PHs[r]`` (N, 4); per-run metrics, outcome and counters, no
     trajectories (the metrics are accumulated while sampling the grid)."""
     R = x0s.shape[0]
-    si = S[6]
+    si = S.layout
     N = si.shape[0]
     metrics = np.empty((R, N, 5))
     info = np.empty((R, 7))  # status, fail index, fail time, fail value, nfev, steps, rejected
@@ -721,7 +741,7 @@ def run_batch(S, x0s, CPs, PHs, t_grid, rtol, atol, max_step, bound, max_nfev, t
     G = t_grid.size
     ring = _window_rows(t_grid, window)
     for r in prange(R):
-        Sr = (S[0], S[1], S[2], S[3], S[4], S[5], si, CPs[r], PHs[r], S[9], S[10])
+        Sr = _run_system(S, CPs[r], PHs[r])
         rec = new_record(G, 0, none, none, none, none, N, ring)
         C, Y = run_record(Sr, x0s[r], t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band)
         status = int(C[C_STATUS])

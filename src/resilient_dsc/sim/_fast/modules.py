@@ -21,6 +21,7 @@ import importlib.util
 import os
 import sys
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 from types import ModuleType
 
@@ -40,6 +41,7 @@ import numpy as np
 from numba import prange
 
 from resilient_dsc.sim._fast.jitlaws import dsc_init, dsc_rhs, domination_init, domination_rhs
+from resilient_dsc.sim._fast.system import System
 
 _jit = numba.njit(cache=True, error_model="numpy")
 _jit_parallel = numba.njit(cache=True, error_model="numpy", parallel=True)
@@ -91,6 +93,7 @@ ENGINE_SOURCES = (
 )
 
 
+@lru_cache(maxsize=1)
 def module_source() -> str:
     """Text of the engine module (header, plant evaluator, integrators)."""
     deps = Path(laws.__file__).read_text() + Path(__file__).with_name("jitlaws.py").read_text()

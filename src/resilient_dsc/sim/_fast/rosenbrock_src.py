@@ -143,7 +143,7 @@ def rosenbrock_carry(
     A, CM, mw, me, ai, gi, gamma, err_order, jac_age = tab
     ns = mw.size
     n = Y.size
-    N = S[6].shape[0]
+    N = S.layout.shape[0]
     u = np.zeros(N)
     phi = np.zeros(N)
     scratch = np.empty(n)
@@ -371,7 +371,7 @@ def run_batch_rosenbrock(
 ):
     """``run_batch`` with ROS34PW2 (same arguments and results)."""
     R = x0s.shape[0]
-    si = S[6]
+    si = S.layout
     N = si.shape[0]
     metrics = np.empty((R, N, 5))
     info = np.empty((R, 7))
@@ -379,7 +379,7 @@ def run_batch_rosenbrock(
     G = t_grid.size
     ring = _window_rows(t_grid, window)
     for r in prange(R):
-        Sr = (S[0], S[1], S[2], S[3], S[4], S[5], si, CPs[r], PHs[r], S[9], S[10])
+        Sr = _run_system(S, CPs[r], PHs[r])
         rec = new_record(G, 0, none, none, none, none, N, ring)
         C, Y = run_record_rosenbrock(
             Sr, x0s[r], t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band

@@ -13,8 +13,8 @@ status codes ``ST_*``) together with the law functions ``dsc_rhs``/``dsc_init``/
 2. ``u_k`` = the law at the current state, then one classical RK4 step of the controller ODE
    over ``Ts`` with ``y`` held (same operation order as ``realloop.sampled.rk4_step``);
 3. the plant is integrated over the hold interval by the ordinary compiled integrator
-   ``integrate_carry`` in hold mode (``S[10]``: ``HOLD[0] = 1``, ``u_i = HOLD[1 + i]``, controller
-   states frozen; ``S[9]`` saturates), the step size carried from interval to interval as the
+   ``integrate_carry`` in hold mode (``S.hold``: ``HOLD[0] = 1``, ``u_i = HOLD[1 + i]``, controller
+   states frozen; ``S.u_max`` saturates), the step size carried from interval to interval as the
    reference passes ``first_step``.
 
 Fault table ``FH`` (N, 6), one row per subsystem ``[kind, time, p1, p2, p3, p4]``: kind 0
@@ -129,7 +129,7 @@ def _sampled_row(r, t_row, t_phi, Y, S, FH, rows, ucmd, uapp, ymeas, phi, nx):
     for q in range(Y.size):
         X[r, q] = Y[q]
     faulted_phi(t_phi, S, FH, phi)
-    si = S[6]
+    si = S.layout
     for i in range(phi.size):
         U[r, i] = uapp[i]
         UC[r, i] = ucmd[i]
@@ -146,18 +146,18 @@ def sampled_run(
     (``tb[K]`` = horizon).
 
     ``kidx[g]``: the hold interval of grid point ``g`` (as the reference assigns it);
-    ``noise`` (K, N); ``quantum`` (N,), 0 for exact; ``FH`` the fault table. ``S[10]`` must be
+    ``noise`` (K, N); ``quantum`` (N,), 0 for exact; ``FH`` the fault table. ``S.hold`` must be
     a HOLD array of this run (it is overwritten). Returns ``(rows, C, Y, bad_input)`` with
     ``rows = (T, X, U, UCMD, YMEAS, PHI, Y)`` filled up to ``C[C_ROWS]``, the integrator's
     carry ``C`` (counters, status, failure) and ``bad_input`` the subsystem whose ``u`` became
     non-finite (-1: none).
     """
-    si = S[6]
+    si = S.layout
     N = si.shape[0]
     nx = si[0, 2]
     n = si[N - 1, 3]
-    hold = S[10]
-    umax = S[9]
+    hold = S.hold
+    umax = S.u_max
     K = tb.size - 1
     G = t_grid.size
     rows = (

@@ -11,6 +11,7 @@ Controller parameters ``CP`` per subsystem, starting at its offset ``o``:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.integrate import DOP853, RK23, RK45
@@ -80,6 +81,23 @@ def sensitivity_overrides(N: int) -> np.ndarray:
     return ph
 
 
+class System(NamedTuple):
+    """What the compiled engine reads of one closed loop (all NumPy arrays; see
+    ``driver_src.py``): a named tuple, so compiled code reads ``S.layout``, not ``S[6]``."""
+
+    psi_ints: np.ndarray  #: psi programs and member index tables (.codegen.PlantTables.it)
+    psi_floats: np.ndarray  #: psi parameters
+    psi_meta: np.ndarray  #: psi groups (.codegen.META_COLUMNS)
+    phi_ints: np.ndarray  #: phi programs and member tables
+    phi_floats: np.ndarray  #: phi parameters
+    phi_meta: np.ndarray  #: phi groups
+    layout: np.ndarray  #: (N, 6) n_i, plant offset, controller start/end, kind, CP offset
+    controller_params: np.ndarray  #: CP (module docstring)
+    phi_overrides: np.ndarray  #: (N, 4) sensitivity overrides [mode, a, w, p]
+    u_max: np.ndarray  #: (N,) actuator limits (inf: none)
+    hold: np.ndarray  #: (N + 1,) sampled-data hold: [on, u_1..u_N]
+
+
 def system_tuple(
     psi: PlantTables,
     phi: PlantTables,
@@ -88,14 +106,14 @@ def system_tuple(
     ph: np.ndarray,
     umax: np.ndarray,
     hold: np.ndarray | None = None,
-) -> tuple:
-    """The driver's ``S`` (layout in ``driver_src``): plant tables, structure, gains,
-    sensitivity overrides ``ph`` (N, 4), actuator limits ``umax`` (N,) and the sampled-data
-    hold ``hold`` (N + 1,; default zeros: continuous-time controllers)."""
+) -> System:
+    """The engine's ``S``: plant tables, structure, gains, sensitivity overrides ``ph`` (N, 4),
+    actuator limits ``umax`` (N,) and the sampled-data hold ``hold`` (N + 1,; default zeros:
+    continuous-time controllers)."""
     ph = np.ascontiguousarray(ph, dtype=np.float64).reshape(-1, 4)
     umax = np.ascontiguousarray(umax, dtype=np.float64)
     hold = np.zeros(umax.size + 1) if hold is None else np.ascontiguousarray(hold, np.float64)
-    return (psi.it, psi.ft, psi.meta, phi.it, phi.ft, phi.meta, lay.sysint, cp, ph, umax, hold)
+    return System(psi.it, psi.ft, psi.meta, phi.it, phi.ft, phi.meta, lay.sysint, cp, ph, umax, hold)
 
 
 def tableau(method: str) -> tuple:
