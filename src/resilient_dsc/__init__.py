@@ -13,6 +13,7 @@ from .scenarios import Scenario, ScenarioError, list_scenarios, load_scenario
 from .scenarios.ring import pendulum_ring
 from .sim import SimulationFailed, SimulationResult, choose_domination_L, simulate
 from .sim.batch import simulate_batch
+from .falsify import FalsifyResult, falsify
 from .sweep import sweep
 from .tune import TuneResult, tune
 
@@ -21,6 +22,7 @@ __version__ = "0.1.0"
 __all__ = [
     "DesignReport",
     "DominationGains",
+    "FalsifyResult",
     "ProposedGains",
     "Scenario",
     "ScenarioError",
@@ -30,6 +32,7 @@ __all__ = [
     "__version__",
     "check",
     "choose_domination_L",
+    "falsify",
     "list_scenarios",
     "load_scenario",
     "pendulum_ring",

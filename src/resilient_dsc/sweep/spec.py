@@ -154,11 +154,14 @@ def load_spec(path: str | Path) -> SweepSpec:
     src = str(path)
     data = read_toml_file(path)
     spec = spec_from_dict(data, source=src, default_name=path.stem)
-    return _relative_scenario(spec, path)
+    return relative_scenario(spec, path)
 
 
-def _relative_scenario(spec: SweepSpec, path: Path) -> SweepSpec:
-    """A scenario path in a spec file is relative to that file (unless it is a shipped name)."""
+def relative_scenario(spec, path: Path):
+    """A scenario path in a spec file is relative to that file (unless it is a shipped name).
+
+    ``spec`` is any frozen dataclass with a ``scenario`` field (sweep, tune, falsify specs).
+    """
     from dataclasses import replace
 
     from ..scenarios.registry import SHIPPED

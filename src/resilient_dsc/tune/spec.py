@@ -39,7 +39,7 @@ import hashlib
 import json
 import re
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +51,7 @@ from ..sweep.spec import (
     RandomAxis,
     number_field,
     positive_field,
+    relative_scenario,
     spec_from_dict,
 )
 
@@ -83,7 +84,7 @@ _TOP = {
     "constraints",
     "validation",
 }
-_GAIN = re.compile(r"^([A-Za-z]+)(?:\[(\d+)\])?$")
+GAIN_PATTERN = re.compile(r"^([A-Za-z]+)(?:\[(\d+)\])?$")
 MAX_TRIALS = 100_000
 MAX_SAMPLES = 100_000
 
@@ -175,19 +176,7 @@ def load_tune_spec(path: str | Path) -> TuneSpec:
     path = Path(path)
     src = str(path)
     data = read_toml_file(path)
-    spec = tune_spec_from_dict(data, source=src, default_name=path.stem)
-    from ..scenarios.registry import SHIPPED
-
-    s = spec.scenario
-    if s not in SHIPPED and not s.startswith("ring:") and not Path(s).is_absolute():
-        candidate = path.parent / s
-        try:
-            found = candidate.exists()
-        except (OSError, ValueError):  # a name the OS refuses: loading it reports the error
-            found = False
-        if found:
-            spec = replace(spec, scenario=str(candidate))
-    return spec
+    return relative_scenario(tune_spec_from_dict(data, source=src, default_name=path.stem), path)
 
 
 def tune_spec_from_dict(
@@ -219,13 +208,13 @@ def tune_spec_from_dict(
         horizon = positive_field(horizon, "horizon", fail)
         if horizon <= 5.0:
             fail("horizon", f"must exceed the 5 s ultimate-bound window, got {horizon}")
-    trials = _count(data.get("trials"), "trials", fail, lo=1, hi=MAX_TRIALS)
-    seed = _count(data.get("seed", 0), "seed", fail, lo=0)
+    trials = count_field(data.get("trials"), "trials", fail, lo=1, hi=MAX_TRIALS)
+    seed = count_field(data.get("seed", 0), "seed", fail, lo=0)
     sampler = data.get("sampler", "tpe")
     if sampler not in SAMPLERS:
         fail("sampler", f"must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
-    batch = _count(data.get("batch", 8), "batch", fail, lo=1, hi=1024)
-    solver = _solver(data, "", fail)
+    batch = count_field(data.get("batch", 8), "batch", fail, lo=1, hi=1024)
+    solver = solver_of(data, "", fail)
 
     free, per_subsystem = _free(data.get("free"), controller, fail)
     axes, samples, training_seed = _uncertainty(data.get("uncertainty"), seed, source, fail)
@@ -287,7 +276,7 @@ def _free(value, controller: str, fail) -> tuple[tuple[FreeGain, ...], bool]:
         if key == "per_subsystem":
             continue
         fld = f"free.{key}"
-        m = _GAIN.match(str(key))
+        m = GAIN_PATTERN.match(str(key))
         if not m or m.group(1) not in GAIN_FIELDS:
             fail(fld, f"unknown gain (known: {', '.join(GAIN_FIELDS)}; vector entry: alpha[1])")
         field, index = m.group(1), m.group(2)
@@ -332,27 +321,32 @@ def _free(value, controller: str, fail) -> tuple[tuple[FreeGain, ...], bool]:
 
 def _uncertainty(value, seed: int, source: str, fail):
     table = _table(value, "uncertainty", fail, "samples and axis = {uniform = [lo, hi]}")
-    samples = _count(table.get("samples"), "uncertainty.samples", fail, lo=1, hi=MAX_SAMPLES)
-    t_seed = _count(table.get("seed", seed), "uncertainty.seed", fail, lo=0)
+    samples = count_field(table.get("samples"), "uncertainty.samples", fail, lo=1, hi=MAX_SAMPLES)
+    t_seed = count_field(table.get("seed", seed), "uncertainty.seed", fail, lo=0)
     axes = {k: v for k, v in table.items() if k not in ("samples", "seed")}
+    return uncertainty_axes(axes, source, fail), samples, t_seed
+
+
+def uncertainty_axes(axes: Mapping, source: str, fail) -> tuple[RandomAxis, ...]:
+    """The axes of an ``[uncertainty]`` table (without samples/seed), validated.
+
+    The sweep-spec reader checks axes and distributions (so tune specs, falsify specs and
+    sweep specs accept the same ones); its ``random.<axis>`` field names read
+    ``uncertainty.<axis>`` here.
+    """
     for k in axes:
         if k not in AXES:
             fail(f"uncertainty.{k}", f"unknown axis (known: {', '.join(AXES)})")
     if not axes:
         fail("uncertainty", "no axis: add e.g. x0_scale = {uniform = [0.5, 1.5]}")
-    # the sweep reader validates axes and distributions; its fields read random.<axis>
     try:
         sweep = spec_from_dict(
-            {
-                "scenario": "tune",
-                "stable_bound": 1.0,
-                "random": {"samples": samples, "seed": t_seed, **axes},
-            },
+            {"scenario": "tune", "stable_bound": 1.0, "random": {"samples": 1, **axes}},
             source=source,
         )
     except InputError as exc:
         raise InputError(_renamed(str(exc))) from None
-    return sweep.random, samples, t_seed
+    return sweep.random
 
 
 def _renamed(message: str) -> str:
@@ -428,17 +422,20 @@ def _validation(value, training_seed: int, fail):
     suggest = value.get("suggest", True)
     if not isinstance(suggest, bool):
         fail("validation.suggest", f"must be true or false, got {suggest!r}")
-    samples = _count(value.get("samples", 200), "validation.samples", fail, lo=1, hi=MAX_SAMPLES)
-    seed = _count(value.get("seed", training_seed + 1000), "validation.seed", fail, lo=0)
+    samples = count_field(
+        value.get("samples", 200), "validation.samples", fail, lo=1, hi=MAX_SAMPLES
+    )
+    seed = count_field(value.get("seed", training_seed + 1000), "validation.seed", fail, lo=0)
     if seed == training_seed:
         fail(
             "validation.seed",
             f"must differ from the training seed {training_seed}: the validation set is held out",
         )
-    return samples, seed, suggest, _solver(value, "validation.", fail)
+    return samples, seed, suggest, solver_of(value, "validation.", fail)
 
 
-def _solver(table: Mapping, prefix: str, fail) -> Solver:
+def solver_of(table: Mapping, prefix: str, fail) -> Solver:
+    """The optional method/rtol/atol/max_nfev/divergence_bound fields of a table."""
     method = table.get("method")
     if method is not None and method not in _METHODS:
         fail(f"{prefix}method", f"must be one of {', '.join(_METHODS)}, got {method!r}")
@@ -448,7 +445,7 @@ def _solver(table: Mapping, prefix: str, fail) -> Solver:
     atol = None if atol is None else positive_field(atol, f"{prefix}atol", fail)
     max_nfev = table.get("max_nfev")
     if max_nfev is not None:
-        max_nfev = _count(max_nfev, f"{prefix}max_nfev", fail, lo=1)
+        max_nfev = count_field(max_nfev, f"{prefix}max_nfev", fail, lo=1)
     bound = table.get("divergence_bound")
     if bound is not None:
         bound = positive_field(bound, f"{prefix}divergence_bound", fail)
@@ -456,7 +453,8 @@ def _solver(table: Mapping, prefix: str, fail) -> Solver:
 
 
 # ----------------------------------------------------------------------------- scalars
-def _count(value, fld: str, fail, *, lo: int, hi: int | None = None) -> int:
+def count_field(value, fld: str, fail, *, lo: int, hi: int | None = None) -> int:
+    """An integer in [lo, hi] (bools refused); ``fail(fld, message)`` otherwise."""
     if value is None:
         fail(fld, "missing: an integer")
     if isinstance(value, bool) or not isinstance(value, int):
