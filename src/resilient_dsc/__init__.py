@@ -9,11 +9,11 @@ Public API::
 
 from .control import DominationGains, ProposedGains
 from .design import DesignReport, check
+from .falsify import FalsifyResult, falsify
 from .scenarios import Scenario, ScenarioError, list_scenarios, load_scenario
 from .scenarios.ring import pendulum_ring
 from .sim import SimulationFailed, SimulationResult, choose_domination_L, simulate
 from .sim.batch import simulate_batch
-from .falsify import FalsifyResult, falsify
 from .sweep import sweep
 from .tune import TuneResult, tune
 

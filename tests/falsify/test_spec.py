@@ -78,7 +78,7 @@ def test_tune_spec_table_pastes_as_is():
         }
     )
     assert [a.name for a in spec.axes] == ["x0_scale"]
-    assert spec.sampler == "cmaes" and spec.controller is None and spec.trials == 200
+    assert spec.sampler == "tpe" and spec.controller is None and spec.trials == 200
     assert spec.violation == Violation(0.05, 100.0)
 
 

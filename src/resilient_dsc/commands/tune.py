@@ -1,4 +1,9 @@
-"""``resilient-dsc tune TUNE.toml --out DIR``: robust gain tuning, resumable."""
+"""``resilient-dsc tune TUNE.toml --out DIR``: robust gain tuning, resumable.
+
+Exit codes: 0 the chosen gains passed validation (``DIR/tuned.toml``) or nothing was
+validated, 5 they FAILED validation (``DIR/failed-validation.toml``, never ``tuned.toml``),
+2 bad input, 130 interrupted (resumable).
+"""
 
 from __future__ import annotations
 
@@ -11,9 +16,14 @@ from ._args import add_cluster_arguments, cluster_options, positive_int
 NAME = "tune"
 HELP = "tune controller gains over an uncertainty set (Optuna); validate; write tuned.toml"
 ORDER = 45
+EXIT_FAILED_VALIDATION = 5
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = (
+        "exit codes: 0 the chosen gains passed validation (tuned.toml), 5 they failed it "
+        "(failed-validation.toml, no tuned.toml), 2 bad input, 130 interrupted (rerun to resume)"
+    )
     p.add_argument("spec", type=Path, help="tuning spec (.toml), e.g. tuning/example2.toml")
     p.add_argument(
         "--out",
@@ -73,6 +83,31 @@ def main(args: argparse.Namespace) -> int:
             f"{_g(row['worst_ultimate_bound'])}, worst peak |u| {_g(row['worst_max_abs_u'])}, "
             f"mean IAE {_g(row['mean_iae_x1'])}"
         )
+    for fr in r.get("falsify_rounds", []):
+        if "folder" in fr:
+            found = (
+                f"violated ({fr['violating_trials']} trials), worst bound "
+                f"{_g(fr['worst_ultimate_bound'])}"
+                if fr["violated"]
+                else f"nothing found, margin {_g(fr['margin'])} decades"
+            )
+            print(f"  falsify round {fr['round']} (trial #{fr['trial']}): {found}")
+    v = r.get("verdict")
+    if v is not None:
+        print(
+            f"held-out: {v['failures']} of {v['runs']} runs break the constraints; 95% upper "
+            f"bound on the failure rate {v['failure_rate_upper_bound']:.3g} "
+            f"({v['runs_needed_for_target']} held-out runs with no further failure would bring "
+            "it under 1%)"
+        )
+    if res.failed_path is not None and res.passed is False:
+        print(
+            f"FAILED validation: {v['failures']} of {v['runs']} held-out profiles break the "
+            f"constraints; wrote {res.failed_path}, not tuned.toml (exit "
+            f"{EXIT_FAILED_VALIDATION})"
+        )
+        sys.stdout.flush()
+        return EXIT_FAILED_VALIDATION
     if res.tuned_path is not None:
         print(f"wrote {res.tuned_path} (check it: resilient-dsc check {res.tuned_path})")
     sys.stdout.flush()

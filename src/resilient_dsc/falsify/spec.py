@@ -9,7 +9,7 @@ specs, each distribution read as the interval to search) and the requirement to 
     horizon = 20.0
     trials = 200
     seed = 1
-    sampler = "cmaes"                # cmaes (default, with restarts) | tpe | random
+    sampler = "tpe"                  # tpe (default) | cmaes (with restarts) | random
     [gains]                          # optional overrides, as the [free] names of tune specs
     L = 3.0
     [uncertainty]
@@ -48,8 +48,8 @@ from ..tune.spec import (
     uncertainty_axes,
 )
 
-SAMPLERS = ("cmaes", "tpe", "random")
-DEFAULT_SAMPLER = "cmaes"  #: measured on Example 2 / domination (docs/falsify.md)
+SAMPLERS = ("tpe", "cmaes", "random")
+DEFAULT_SAMPLER = "tpe"  #: measured on Example 2 / domination (docs/falsify.md)
 _TOP = {
     "name",
     "scenario",

@@ -35,7 +35,9 @@ class TuneResult:
     feasible: int  #: complete trials meeting every constraint on the training set
     validation: list[dict]  #: rows of the validation table (tuned, own, suggest, Pareto)
     report: dict  #: the content of report.json
-    tuned_path: Path | None  #: DIR/tuned.toml
+    tuned_path: Path | None  #: DIR/tuned.toml (only gains that passed validation)
+    passed: bool | None = None  #: validation verdict (None: not validated, no chosen gains)
+    failed_path: Path | None = None  #: DIR/failed-validation.toml (gains that failed)
 
 
 def as_spec(spec: TuneSpec | Mapping | str | Path) -> TuneSpec:
@@ -93,7 +95,8 @@ def tune(
     base = base_gains(spec, scenario)
     check_space(spec, base)
     N = scenario.N
-    train = [variation(d, N) for d in training_draws(spec, N)]
+    train_draws = training_draws(spec, N)
+    train = [variation(d, N) for d in train_draws]
     val_draws = validation_draws(spec, N) if validate else []
     dists = distributions(spec, N)
     fingerprint = _fingerprint(spec, setup)
@@ -140,6 +143,30 @@ def tune(
             )
             raise
         bar.close()
+        rounds: list[dict] = []
+        if spec.falsify is not None:
+            say = (lambda m: print(m, file=sys.stderr)) if progress else (lambda m: None)
+
+            def optimise_round(sub: TuneSpec, study_, draws: list[dict]) -> None:
+                nonlocal train
+                train = [variation(d, N) for d in draws]
+                st.recover(study_)
+                st.optimise(sub, study_, dists, evaluate)
+
+            from .loop import close_loop  # the falsifier sits above tune: imported on demand
+
+            study, train_draws, rounds = close_loop(
+                spec=spec,
+                out=out,
+                study=study,
+                train_draws=train_draws,
+                fingerprint=fingerprint,
+                gains_of_params=lambda p: gains_of(spec, base, p),
+                optimise_round=optimise_round,
+                client=cl,
+                say=say,
+            )
+            train = [variation(d, N) for d in train_draws]
         search_s = time.perf_counter() - started
         session = {
             "trials_run": len(st.counted(study)) - done0,
@@ -150,7 +177,7 @@ def tune(
         }
         sessions = list(study.user_attrs.get("sessions", [])) + [session]
         study.set_user_attr("sessions", sessions)
-        from .report import write_outputs
+        from .report import FAILED, TUNED, write_outputs
 
         report = write_outputs(
             spec=spec,
@@ -161,6 +188,7 @@ def tune(
             setup=setup,
             train=train,
             val_draws=val_draws,
+            rounds=rounds,
             client=cl,
             plots=plots,
             validate=validate,
@@ -175,7 +203,9 @@ def tune(
         feasible=report["trials"]["feasible"],
         validation=report.get("validation", []),
         report=report,
-        tuned_path=out / "tuned.toml" if (out / "tuned.toml").exists() else None,
+        tuned_path=out / TUNED if (out / TUNED).exists() else None,
+        passed=(report.get("verdict") or {}).get("passed"),
+        failed_path=out / FAILED if (out / FAILED).exists() else None,
     )
 
 

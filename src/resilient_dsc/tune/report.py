@@ -26,6 +26,7 @@ from .validate import (
     table_row,
     theorem_summary,
 )
+from .verdict import verdict
 
 _TRIAL_KEYS = ("objective", "constraints", "own_gains", "requeued_from", "retry_of")
 MAX_PARETO = 8  #: Pareto points validated (spread along the front)
@@ -44,6 +45,7 @@ def write_outputs(
     val_draws,
     client,
     plots: bool,
+    rounds: list[dict] | None = None,
     validate: bool,
     progress: bool,
 ) -> dict:
@@ -53,7 +55,7 @@ def write_outputs(
     complete = [t for t in trials if t.user_attrs.get("objective") is not None]
     feas = [t for t in complete if st.feasible(t)]
     best = st.best_trials(spec, trials)
-    chosen = _choose(spec, best)
+    chosen = choose_trial(spec, best)
     sessions = study.user_attrs.get("sessions", [])
     report: dict = {
         "name": spec.name,
@@ -66,7 +68,9 @@ def write_outputs(
         "stable_bound": spec.stable_bound,
         "max_abs_u": spec.max_abs_u,
         "training": {
-            "samples": spec.samples,
+            "samples": len(train),
+            "drawn": spec.samples,
+            "counterexamples": len(train) - spec.samples,
             "seed": spec.training_seed,
             "solver": spec.solver.kwargs(),
         },
@@ -84,6 +88,9 @@ def write_outputs(
         ),
         "files": [st.JOURNAL],
     }
+    if rounds:
+        report["falsify_rounds"] = rounds
+        report["files"] += [r["folder"] for r in rounds if "folder" in r]
     # the scenario's own gains on the training set (marked in pareto.png)
     own_train = run_jobs(setup, [(gain_table(base), train)], client)[0]
     ok = not isinstance(own_train, str)
@@ -97,6 +104,7 @@ def write_outputs(
     else:
         report["chosen"] = {
             "trial": chosen.number,
+            "study": study.study_name,
             "params": dict(chosen.params),
             "objective": chosen.user_attrs["objective"],
             "training": _clean(
@@ -154,6 +162,7 @@ def write_outputs(
             report["theorem"] = theorem_summary(scenario, gains, _nominal_u(vsetup, gains, client))
         if "tuned" in val_rows:
             report["targets"] = _targets(spec, val_rows)
+            report["verdict"] = verdict(val_rows["tuned"], spec.stable_bound, spec.max_abs_u)
             tuned_path = _write_tuned(spec, scenario, gains, out, report)
             report["files"].append(tuned_path.name)
     if plots:
@@ -180,7 +189,7 @@ def write_outputs(
 
 
 # ----------------------------------------------------------------------------- choosing
-def _choose(spec: TuneSpec, best: list):
+def choose_trial(spec: TuneSpec, best: list):
     """Single objective: the best trial; Pareto: the point nearest the ideal (normalised)."""
     if not best:
         return None
@@ -240,20 +249,39 @@ def _targets(spec: TuneSpec, rows: dict[str, list[dict]]) -> dict:
     }
 
 
+TUNED = "tuned.toml"  #: only gains that passed validation get this name
+FAILED = "failed-validation.toml"
+
+
 def _write_tuned(spec: TuneSpec, scenario, gains, out: Path, report: dict) -> Path:
+    """``tuned.toml`` for gains that passed validation, else ``failed-validation.toml``."""
     from ..design import write_scenario
 
-    tuned = scenario.with_gains(gains).replace(
-        name=f"{scenario.name}-tuned",
-        description=f"{scenario.name} with gains tuned by resilient-dsc tune ({spec.name})",
-    )
+    v = report["verdict"]
     ch = report["chosen"]
+    passed = v["passed"]
+    tuned = scenario.with_gains(gains).replace(
+        name=f"{scenario.name}-{'tuned' if passed else 'failed-validation'}",
+        description=f"{scenario.name} with gains tuned by resilient-dsc tune ({spec.name})"
+        + ("" if passed else ": FAILED VALIDATION"),
+    )
+    head = (
+        f"Passed validation: 0 of {v['runs']} held-out profiles break the constraints "
+        f"(95% upper bound on the failure rate {v['failure_rate_upper_bound']:.3g})"
+        if passed
+        else f"FAILED VALIDATION: {v['failures']} of {v['runs']} held-out profiles break the "
+        "constraints; do not use these gains as they are"
+    )
     header = (
+        f"{head}\n"
         f"Tuned by: resilient-dsc tune (spec {spec.name}, trial {ch['trial']}, sampler "
-        f"{spec.sampler}, {spec.samples} training profiles, risk {spec.risk_label})\n"
+        f"{spec.sampler}, {report['training']['samples']} training profiles, risk "
+        f"{spec.risk_label})\n"
         f"Validation and comparison: report.md in this folder"
     )
-    return write_scenario(tuned, out / "tuned.toml", header)  # atomic
+    keep, drop = (TUNED, FAILED) if passed else (FAILED, TUNED)
+    (out / drop).unlink(missing_ok=True)  # a stale file of an earlier verdict would mislead
+    return write_scenario(tuned, out / keep, header)  # atomic
 
 
 def _clean(d: dict) -> dict:
@@ -284,9 +312,30 @@ def markdown(spec: TuneSpec, r: dict) -> str:
         f"Trials: {r['trials']['counted']} of {r['trials']['target']} "
         f"({r['trials']['feasible']} feasible, {r['trials']['failed']} failed); "
         f"search wall time {r['search_wall_s']:.1f} s over {len(r['sessions'])} session(s); "
-        f"{spec.samples} training profiles (seed {spec.training_seed}).",
+        f"{r['training']['samples']} training profiles (seed {spec.training_seed}"
+        + (
+            f"; {r['training']['counterexamples']} of them found by the falsifier)."
+            if r["training"]["counterexamples"]
+            else ")."
+        ),
         "",
     ]
+    for fr in r.get("falsify_rounds", []):
+        if "folder" not in fr:
+            lines += [f"Falsify round {fr['round']}: {fr['note']}.", ""]
+            continue
+        what = (
+            f"violated (first at trial {fr['first_violation']}, {fr['violating_trials']} "
+            f"violating, worst ultimate bound {_g(fr['worst_ultimate_bound'])}); "
+            f"{len(fr.get('added', []))} profile(s) added"
+            if fr["violated"]
+            else f"nothing found, margin {_g(fr['margin'])} decades"
+        )
+        lines += [
+            f"Falsify round {fr['round']} (`{fr['folder']}`, gains of trial #{fr['trial']} of "
+            f"study `{fr['study']}`, {fr['training_profiles']} training profiles): {what}.",
+            "",
+        ]
     ch = r.get("chosen")
     if ch is None:
         lines += [f"**{r.get('note')}**", ""]
@@ -321,6 +370,20 @@ def markdown(spec: TuneSpec, r: dict) -> str:
                 f"{'yes' if t['worst_ultimate_bound_below_stable_bound'] else 'no'}; worst peak "
                 f"abs(u) {_g(t['peak_u_reduction_vs_own'], 3)}x lower than the scenario's own "
                 "gains.",
+                "",
+            ]
+        v = r.get("verdict")
+        if v:
+            lines += [
+                f"Verdict: {v['failures']} of {v['runs']} held-out runs break the constraints; "
+                f"one-sided {v['confidence']:.0%} Clopper-Pearson upper bound on the failure rate "
+                f"{v['failure_rate_upper_bound']:.3g}; {v['runs_needed_for_target']} held-out runs "
+                f"with no further failure would bring it under {v['target']:.0%}. "
+                + (
+                    "**Passed**: tuned.toml."
+                    if v["passed"]
+                    else f"**FAILED validation**: {FAILED}."
+                ),
                 "",
             ]
         th = r.get("theorem")

@@ -83,6 +83,7 @@ _TOP = {
     "objective",
     "constraints",
     "validation",
+    "falsify",
 }
 GAIN_PATTERN = re.compile(r"^([A-Za-z]+)(?:\[(\d+)\])?$")
 MAX_TRIALS = 100_000
@@ -116,6 +117,24 @@ class Solver:
 
 
 @dataclass(frozen=True)
+class FalsifyLoop:
+    """The ``[falsify]`` table: after the search, falsify the chosen gains and retune.
+
+    Each round runs ``trials`` falsifier trials (sampler ``sampler``) over the
+    ``[uncertainty]`` box against the ``[constraints]``; when it finds violations, the
+    ``add`` worst profiles join the training set and the study continues for
+    ``retune_trials`` trials; the loop stops when a round finds nothing, or after ``rounds``
+    retunes (the last gains are falsified once more, for the report).
+    """
+
+    rounds: int = 3
+    trials: int = 64
+    add: int = 4
+    retune_trials: int = 64
+    sampler: str = "tpe"
+
+
+@dataclass(frozen=True)
 class TuneSpec:
     """A validated tuning problem (see the module docstring for the layout)."""
 
@@ -143,6 +162,7 @@ class TuneSpec:
     batch: int = 8  #: trials asked together, evaluated in parallel, told in order
     solver: Solver = Solver()
     validation_solver: Solver = Solver()
+    falsify: FalsifyLoop | None = None  #: close the loop with the falsifier (None: off)
     source: str = "<dict>"
 
     @property
@@ -164,6 +184,7 @@ class TuneSpec:
             "validation_seed",
             "validation_suggest",
             "validation_solver",
+            "falsify",
         ):
             data.pop(key)
         data.pop("source")
@@ -252,6 +273,7 @@ def tune_spec_from_dict(
         batch=batch,
         solver=solver,
         validation_solver=v_solver,
+        falsify=_falsify_loop(data.get("falsify"), batch, fail),
         source=source,
     )
 
@@ -432,6 +454,32 @@ def _validation(value, training_seed: int, fail):
             f"must differ from the training seed {training_seed}: the validation set is held out",
         )
     return samples, seed, suggest, solver_of(value, "validation.", fail)
+
+
+def _falsify_loop(value, batch: int, fail) -> FalsifyLoop | None:
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        fail("falsify", "must be a table: rounds, trials, add (optional retune_trials, sampler)")
+    known = ("rounds", "trials", "add", "retune_trials", "sampler")
+    extra = sorted(set(value) - set(known))
+    if extra:
+        fail(f"falsify.{extra[0]}", f"unknown key (known: {', '.join(known)})")
+    d = FalsifyLoop()
+    rounds = count_field(value.get("rounds", d.rounds), "falsify.rounds", fail, lo=1, hi=50)
+    trials = count_field(value.get("trials", d.trials), "falsify.trials", fail, lo=1, hi=MAX_TRIALS)
+    add = count_field(value.get("add", d.add), "falsify.add", fail, lo=1, hi=1000)
+    retune = count_field(
+        value.get("retune_trials", max(d.retune_trials, batch)),
+        "falsify.retune_trials",
+        fail,
+        lo=1,
+        hi=MAX_TRIALS,
+    )
+    sampler = value.get("sampler", d.sampler)
+    if sampler not in ("tpe", "cmaes", "random"):
+        fail("falsify.sampler", f"must be one of tpe, cmaes, random, got {sampler!r}")
+    return FalsifyLoop(rounds, trials, add, retune, sampler)
 
 
 def solver_of(table: Mapping, prefix: str, fail) -> Solver:

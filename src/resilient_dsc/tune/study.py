@@ -107,13 +107,19 @@ def told_values(spec: TuneSpec, values: list[float], cons: list[float]) -> list[
     return values
 
 
-def open_study(spec: TuneSpec, out: Path, fingerprint: str):
-    """Create or load the study of ``spec`` in ``out``; refuse a folder of another spec."""
+def round_name(spec: TuneSpec, r: int) -> str:
+    """The study of retune round ``r`` (0: the search itself) of the falsification loop."""
+    return spec.name if r == 0 else f"{spec.name}/round-{r}"
+
+
+def open_study(spec: TuneSpec, out: Path, fingerprint: str, r: int = 0):
+    """Create or load the study of ``spec`` (round ``r``) in ``out``; refuse another spec's."""
     import optuna
 
     quiet_optuna()
     store = storage(out)
-    others = [n for n in optuna.get_all_study_names(storage=store) if n != spec.name]
+    names = optuna.get_all_study_names(storage=store)
+    others = [n for n in names if n != spec.name and not n.startswith(f"{spec.name}/round-")]
     if others:
         raise InputError(
             f"{out}: study: this folder holds study {others[0]!r}, not {spec.name!r}; "
@@ -122,7 +128,7 @@ def open_study(spec: TuneSpec, out: Path, fingerprint: str):
     directions = ["minimize"] * len(spec.objective_names)
     study = optuna.create_study(
         storage=store,
-        study_name=spec.name,
+        study_name=round_name(spec, r),
         directions=directions,
         sampler=make_sampler(spec, round_seed(spec.seed, 0)),
         load_if_exists=True,
