@@ -72,3 +72,14 @@ def cluster_options(args: argparse.Namespace) -> dict:
     if args.dashboard and args.scheduler is not None:
         raise InputError("--dashboard: only for the LocalCluster (no --scheduler)")
     return {"scheduler": args.scheduler, "security": security, "dashboard": args.dashboard}
+
+
+def runner_options(args: argparse.Namespace) -> dict:
+    """``workers``, ``scheduler``, ``security``, ``dashboard`` of a command with
+    :func:`add_cluster_arguments` and ``--in-process`` (no Dask: ``workers=None``)."""
+    from ..errors import InputError
+
+    cluster = cluster_options(args)
+    if args.in_process and (args.scheduler is not None or args.dashboard):
+        raise InputError("--in-process: cannot be combined with --scheduler or --dashboard")
+    return {"workers": None if args.in_process or args.scheduler else args.workers, **cluster}

@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._args import add_cluster_arguments, cluster_options, positive_int
+from ._args import add_cluster_arguments, positive_int, runner_options
 
 NAME = "falsify"
 HELP = (
@@ -48,18 +48,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..errors import InputError
     from ..falsify import EXIT_VIOLATION, falsify, load_falsify_spec
 
-    cluster = cluster_options(args)
-    if args.in_process and (args.scheduler is not None or args.dashboard):
-        raise InputError("--in-process: cannot be combined with --scheduler or --dashboard")
     spec = load_falsify_spec(args.spec)
     res = falsify(
         spec,
         out=args.out,
-        workers=None if args.in_process or args.scheduler else args.workers,
-        **cluster,
+        **runner_options(args),
         trials=args.trials,
         progress=not args.quiet,
         plots=not args.no_plots,

@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._args import add_cluster_arguments, cluster_options, positive_int
+from ._args import add_cluster_arguments, positive_int, runner_options
 
 NAME = "tune"
 HELP = "tune controller gains over an uncertainty set (Optuna); validate; write tuned.toml"
@@ -50,18 +50,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..errors import InputError
     from ..tune import load_tune_spec, tune
 
-    cluster = cluster_options(args)
-    if args.in_process and (args.scheduler is not None or args.dashboard):
-        raise InputError("--in-process: cannot be combined with --scheduler or --dashboard")
     spec = load_tune_spec(args.spec)
     res = tune(
         spec,
         out=args.out,
-        workers=None if args.in_process or args.scheduler else args.workers,
-        **cluster,
+        **runner_options(args),
         trials=args.trials,
         retry_failed=args.retry_failed,
         progress=not args.quiet,

@@ -44,6 +44,7 @@ from ..tune.spec import (
     MAX_TRIALS,
     Solver,
     count_field,
+    header_fields,
     solver_of,
     uncertainty_axes,
 )
@@ -133,27 +134,10 @@ def falsify_spec_from_dict(
     def fail(fld: str, msg: str):  # one line whatever the keys hold
         raise InputError(f"{source}: {one_line(fld, 120)}: {one_line(msg)}")
 
-    if not isinstance(data, Mapping):
-        fail("file", "top level must be a table")
-    for key in data:
-        if key not in _TOP:
-            fail(str(key), f"unknown field (known: {', '.join(sorted(_TOP))})")
-    name = data.get("name", default_name)
-    if not isinstance(name, str) or not name.strip():
-        fail("name", f"must be a non-empty string, got {name!r}")
-    scenario = data.get("scenario")
-    if scenario is None:
-        fail("scenario", "missing: a shipped name (example1, example2) or a .toml path")
-    if not isinstance(scenario, str) or not scenario.strip():
-        fail("scenario", f"must be a non-empty string, got {scenario!r}")
+    name, scenario, horizon = header_fields(data, _TOP, default_name, fail)
     controller = data.get("controller")
     if controller is not None and controller not in CONTROLLER_TYPES:
         fail("controller", f"must be one of {', '.join(CONTROLLER_TYPES)}, got {controller!r}")
-    horizon = data.get("horizon")
-    if horizon is not None:
-        horizon = positive_field(horizon, "horizon", fail)
-        if horizon <= 5.0:
-            fail("horizon", f"must exceed the 5 s ultimate-bound window, got {horizon}")
     trials = count_field(data.get("trials", 200), "trials", fail, lo=1, hi=MAX_TRIALS)
     seed = count_field(data.get("seed", 0), "seed", fail, lo=0)
     sampler = data.get("sampler", DEFAULT_SAMPLER)

@@ -208,27 +208,10 @@ def tune_spec_from_dict(
     def fail(fld: str, msg: str):  # one line whatever the keys hold (newlines, very long)
         raise InputError(f"{source}: {one_line(fld, 120)}: {one_line(msg)}")
 
-    if not isinstance(data, Mapping):
-        fail("file", "top level must be a table")
-    for key in data:
-        if key not in _TOP:
-            fail(str(key), f"unknown field (known: {', '.join(sorted(_TOP))})")
-    name = data.get("name", default_name)
-    if not isinstance(name, str) or not name.strip():
-        fail("name", f"must be a non-empty string, got {name!r}")
-    scenario = data.get("scenario")
-    if scenario is None:
-        fail("scenario", "missing: a shipped name (example1, example2) or a .toml path")
-    if not isinstance(scenario, str) or not scenario.strip():
-        fail("scenario", f"must be a non-empty string, got {scenario!r}")
+    name, scenario, horizon = header_fields(data, _TOP, default_name, fail)
     controller = data.get("controller", "proposed")
     if controller not in CONTROLLER_TYPES:
         fail("controller", f"must be one of {', '.join(CONTROLLER_TYPES)}, got {controller!r}")
-    horizon = data.get("horizon")
-    if horizon is not None:
-        horizon = positive_field(horizon, "horizon", fail)
-        if horizon <= 5.0:
-            fail("horizon", f"must exceed the 5 s ultimate-bound window, got {horizon}")
     trials = count_field(data.get("trials"), "trials", fail, lo=1, hi=MAX_TRIALS)
     seed = count_field(data.get("seed", 0), "seed", fail, lo=0)
     sampler = data.get("sampler", "tpe")
@@ -279,6 +262,30 @@ def tune_spec_from_dict(
 
 
 # ----------------------------------------------------------------------------- tables
+def header_fields(data, known: set[str], default_name: str, fail) -> tuple[str, str, float | None]:
+    """The top-level table's keys checked against ``known``; ``name``, ``scenario``, ``horizon``
+    (> 5 s, the ultimate-bound window) of a tune or falsify spec."""
+    if not isinstance(data, Mapping):
+        fail("file", "top level must be a table")
+    for key in data:
+        if key not in known:
+            fail(str(key), f"unknown field (known: {', '.join(sorted(known))})")
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name.strip():
+        fail("name", f"must be a non-empty string, got {name!r}")
+    scenario = data.get("scenario")
+    if scenario is None:
+        fail("scenario", "missing: a shipped name (example1, example2) or a .toml path")
+    if not isinstance(scenario, str) or not scenario.strip():
+        fail("scenario", f"must be a non-empty string, got {scenario!r}")
+    horizon = data.get("horizon")
+    if horizon is not None:
+        horizon = positive_field(horizon, "horizon", fail)
+        if horizon <= 5.0:
+            fail("horizon", f"must exceed the 5 s ultimate-bound window, got {horizon}")
+    return name, scenario, horizon
+
+
 def _table(value, fld: str, fail, what: str) -> Mapping:
     if value is None:
         fail(fld, f"missing: a [{fld}] table ({what})")
