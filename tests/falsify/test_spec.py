@@ -32,6 +32,7 @@ def _text(**kw) -> str:
             "uncertainty.phi_frequency.loguniform",
             "low > 0",
         ),
+        (("phi_frequency = {", "# phi_frequency = {"), "uncertainty.phi_frequency", "needs both"),
         (("stable_bound = 0.1", "stable_bound = -0.1"), "violation.stable_bound", "> 0"),
         (("stable_bound = 0.1", "bound = 0.1"), "violation.bound", "unknown key"),
         (("[violation]\nstable_bound = 0.1", ""), "violation", "missing"),

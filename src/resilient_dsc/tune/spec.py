@@ -368,6 +368,13 @@ def uncertainty_axes(axes: Mapping, source: str, fail) -> tuple[RandomAxis, ...]
             fail(f"uncertainty.{k}", f"unknown axis (known: {', '.join(AXES)})")
     if not axes:
         fail("uncertainty", "no axis: add e.g. x0_scale = {uniform = [0.5, 1.5]}")
+    sine = {"phi_amplitude", "phi_frequency"}
+    if any(k.startswith("phi_") for k in axes) and not sine <= set(axes):
+        missing = sorted(sine - set(axes))[0]
+        fail(
+            f"uncertainty.{missing}",
+            "missing: phi_i(t) = 1 + a sin(w t + p_i) needs both phi_amplitude and phi_frequency",
+        )
     try:
         sweep = spec_from_dict(
             {"scenario": "tune", "stable_bound": 1.0, "random": {"samples": 1, **axes}},
