@@ -95,3 +95,15 @@ def test_violation_measure():
     assert violation({"status": "diverged"}, v) == WORST
     assert violation({"status": "failed"}, v) == WORST
     assert violation({"status": "stable", "ultimate_bound": 0.0, "max_abs_u": 0.0}, v) == FLOOR
+
+
+def test_cmaes_restart_rule():
+    """A CMA-ES run restarts when collapsed or when 4 generations add < 0.01 decade."""
+    from resilient_dsc.falsify.search import stalled
+
+    assert not stalled([0.0, 1.0, 2.0, 3.0], 4)  # one generation: too early
+    assert stalled([0.0, 1.0, 2.0, 3.0] + [0.5] * 4, 4)  # the last generation collapsed
+    rising = [float(g + j / 10) for g in range(6) for j in range(4)]
+    assert not stalled(rising, 4)
+    flat = [1.0, 2.0, 3.0, 4.0] + [float(j) for _ in range(5) for j in range(4)]
+    assert stalled(flat, 4)  # five more generations, never above the first one's 4.0
