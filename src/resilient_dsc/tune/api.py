@@ -62,6 +62,7 @@ def tune(
     progress: bool = True,
     plots: bool = True,
     validate: bool = True,
+    falsifier=None,
 ) -> TuneResult:
     """Tune the free gains of ``spec`` over its training set; validate; write ``out``.
 
@@ -81,6 +82,8 @@ def tune(
     progress : a tqdm bar on stderr (trials done / total, best so far, ETA)
     plots : write pareto.png, convergence.png, trajectories.png
     validate : run the validation set and write tuned.toml and the report
+    falsifier : with a ``[falsify]`` table, the function that falsifies the chosen gains
+        between rounds (:func:`resilient_dsc.falsify.rounds.falsify_round`, the default)
     """
     spec = as_spec(spec)
     if trials is not None:
@@ -153,7 +156,9 @@ def tune(
                 st.recover(study_)
                 st.optimise(sub, study_, dists, evaluate)
 
-            from .loop import close_loop  # the falsifier sits above tune: imported on demand
+            if falsifier is None:  # the default falsifier sits above tune: fetched on demand
+                from ..falsify.rounds import falsify_round as falsifier
+            from .loop import close_loop
 
             study, train_draws, rounds = close_loop(
                 spec=spec,
@@ -163,6 +168,7 @@ def tune(
                 fingerprint=fingerprint,
                 gains_of_params=lambda p: gains_of(spec, base, p),
                 optimise_round=optimise_round,
+                falsifier=falsifier,
                 client=cl,
                 say=say,
             )

@@ -13,9 +13,10 @@ Round ``r`` (1, 2, ...):
    feasible parameter sets of the previous round, for ``falsify.retune_trials`` trials.
 
 Every step is deterministic and stored (the journal, each falsifier's folder), so a rerun
-resumes where it stopped and asks exactly what an uninterrupted run would. This module
-calls the falsifier (which reads tune's spec and runner): the one place where ``tune``
-reaches up to :mod:`resilient_dsc.falsify`, imported when a spec has ``[falsify]``.
+resumes where it stopped and asks exactly what an uninterrupted run would. The falsifier
+sits above ``tune`` (it reuses tune's spec reader and runner), so it comes in as an
+argument: ``falsifier(spec, r, gains, out, client) -> FalsifyResult``
+(:func:`resilient_dsc.falsify.rounds.falsify_round`).
 """
 
 from __future__ import annotations
@@ -28,27 +29,6 @@ from pathlib import Path
 
 from . import study as st
 from .spec import TuneSpec
-
-
-def falsify_spec_of(spec: TuneSpec, r: int):
-    """The falsifier's problem of round ``r``: the tune spec's box, constraints, solver."""
-    from ..falsify.spec import FalsifySpec, Violation
-
-    assert spec.falsify is not None
-    return FalsifySpec(
-        name=f"{spec.name}-falsify-{r}",
-        scenario=spec.scenario,
-        controller=spec.controller,
-        horizon=spec.horizon,
-        trials=spec.falsify.trials,
-        seed=spec.seed + r,
-        axes=spec.axes,
-        violation=Violation(spec.stable_bound, spec.max_abs_u),
-        sampler=spec.falsify.sampler,
-        batch=max(2, spec.batch),
-        solver=spec.solver,
-        source=spec.source,
-    )
 
 
 def counterexamples(history: list[dict], k: int) -> list[dict[str, float]]:
@@ -79,12 +59,11 @@ def close_loop(
     fingerprint: str,
     gains_of_params: Callable[[dict], list],
     optimise_round: Callable[[TuneSpec, object, list[dict]], None],
+    falsifier: Callable,
     client,
     say: Callable[[str], None],
 ) -> tuple[object, list[dict], list[dict]]:
     """Run the rounds; returns (the last study, its training draws, one record per round)."""
-    from ..falsify import falsify
-
     assert spec.falsify is not None
     rounds: list[dict] = []
     draws = list(train_draws)
@@ -95,16 +74,11 @@ def close_loop(
             rounds.append({"round": r + 1, "note": "no feasible trial to falsify"})
             break
         r += 1
-        fz = falsify_spec_of(spec, r)
-        say(f"tune: falsify round {r}: {fz.trials} trials on the gains of trial #{chosen.number}")
-        res = falsify(
-            fz,
-            out=out / f"falsify-{r}",
-            client=client,
-            gains=gains_of_params(chosen.params),
-            progress=False,
-            plots=False,
+        say(
+            f"tune: falsify round {r}: {spec.falsify.trials} trials on the gains of trial "
+            f"#{chosen.number}"
         )
+        res = falsifier(spec, r, gains_of_params(chosen.params), out / f"falsify-{r}", client)
         rec = {
             "round": r,
             "study": study.study_name,
