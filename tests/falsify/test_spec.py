@@ -107,3 +107,19 @@ def test_cmaes_restart_rule():
     assert not stalled(rising, 4)
     flat = [1.0, 2.0, 3.0, 4.0] + [float(j) for _ in range(5) for j in range(4)]
     assert stalled(flat, 4)  # five more generations, never above the first one's 4.0
+
+
+def test_shipped_specs_load():
+    """Every spec under tuning/ reads (falsify_*.toml: falsify specs; the rest: tune specs)."""
+    from pathlib import Path
+
+    from resilient_dsc.tune import load_tune_spec
+
+    root = Path(__file__).resolve().parents[2] / "tuning"
+    names = sorted(p.name for p in root.glob("*.toml"))
+    assert "falsify_example2_domination.toml" in names and "three_chains.toml" in names
+    for p in root.glob("*.toml"):
+        spec = (load_falsify_spec if p.name.startswith("falsify_") else load_tune_spec)(p)
+        assert spec.scenario
+    chains = load_tune_spec(root / "three_chains.toml")
+    assert chains.falsify is not None and Path(chains.scenario).exists()
