@@ -21,6 +21,7 @@ from ..errors import InputError
 from ..sim.simulate import resolve_gains
 from ..sweep.execute import open_client
 from ..sweep.run import apply_gain, load_base
+from ..tune.api import trial_bar
 from ..tune.evaluate import RunSetup, make_setup, run_jobs
 from ..tune.space import gain_table
 from ..tune.training import variation
@@ -206,19 +207,8 @@ class _Bar:
         done = sr.counted(segments)
         vals = [t.value for t in done if t.value is not None]
         self.worst = max(vals) if vals else None
-        self.bar = None
-        if enabled:
-            from tqdm import tqdm
-
-            self.bar = tqdm(
-                total=spec.trials,
-                initial=min(len(done), spec.trials),
-                desc=f"falsify {spec.name}",
-                unit="trial",
-                file=sys.stderr,
-                dynamic_ncols=True,
-            )
-            self._postfix()
+        self.bar = trial_bar(spec.trials, len(done), f"falsify {spec.name}", enabled)
+        self._postfix()
 
     def _postfix(self):
         if self.bar is not None and self.worst is not None:

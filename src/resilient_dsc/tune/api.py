@@ -248,6 +248,22 @@ def _n_workers(client) -> int:
     return n_workers_of(client)
 
 
+def trial_bar(total: int, done: int, desc: str, enabled: bool):
+    """A tqdm bar of trials on stderr (None when not ``enabled``); tune and falsify."""
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        initial=min(done, total),
+        desc=desc,
+        unit="trial",
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+
+
 class _Bar:
     """tqdm on stderr: trials done / total, best feasible value so far, ETA."""
 
@@ -255,19 +271,8 @@ class _Bar:
         self.spec = spec
         done = st.counted(study)
         self.best = _best_value(spec, done)
-        self.bar = None
-        if enabled:
-            from tqdm import tqdm
-
-            self.bar = tqdm(
-                total=spec.trials,
-                initial=min(len(done), spec.trials),
-                desc=f"tune {spec.name}",
-                unit="trial",
-                file=sys.stderr,
-                dynamic_ncols=True,
-            )
-            self._postfix()
+        self.bar = trial_bar(spec.trials, len(done), f"tune {spec.name}", enabled)
+        self._postfix()
 
     def _postfix(self):
         if self.bar is not None:
