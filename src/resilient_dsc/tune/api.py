@@ -35,7 +35,9 @@ class TuneResult:
     feasible: int  #: complete trials meeting every constraint on the training set
     validation: list[dict]  #: rows of the validation table (tuned, own, suggest, Pareto)
     report: dict  #: the content of report.json
-    tuned_path: Path | None  #: DIR/tuned.toml
+    tuned_path: Path | None  #: DIR/tuned.toml (only gains that passed validation)
+    passed: bool | None = None  #: validation verdict (None: not validated, no chosen gains)
+    failed_path: Path | None = None  #: DIR/failed-validation.toml (gains that failed)
 
 
 def as_spec(spec: TuneSpec | Mapping | str | Path) -> TuneSpec:
@@ -60,6 +62,7 @@ def tune(
     progress: bool = True,
     plots: bool = True,
     validate: bool = True,
+    falsifier=None,
 ) -> TuneResult:
     """Tune the free gains of ``spec`` over its training set; validate; write ``out``.
 
@@ -79,6 +82,8 @@ def tune(
     progress : a tqdm bar on stderr (trials done / total, best so far, ETA)
     plots : write pareto.png, convergence.png, trajectories.png
     validate : run the validation set and write tuned.toml and the report
+    falsifier : with a ``[falsify]`` table, the function that falsifies the chosen gains
+        between rounds (:func:`resilient_dsc.falsify.rounds.falsify_round`, the default)
     """
     spec = as_spec(spec)
     if trials is not None:
@@ -93,7 +98,8 @@ def tune(
     base = base_gains(spec, scenario)
     check_space(spec, base)
     N = scenario.N
-    train = [variation(d, N) for d in training_draws(spec, N)]
+    train_draws = training_draws(spec, N)
+    train = [variation(d, N) for d in train_draws]
     val_draws = validation_draws(spec, N) if validate else []
     dists = distributions(spec, N)
     fingerprint = _fingerprint(spec, setup)
@@ -140,6 +146,33 @@ def tune(
             )
             raise
         bar.close()
+        rounds: list[dict] = []
+        if spec.falsify is not None:
+            say = (lambda m: print(m, file=sys.stderr)) if progress else (lambda m: None)
+
+            def optimise_round(sub: TuneSpec, study_, draws: list[dict]) -> None:
+                nonlocal train
+                train = [variation(d, N) for d in draws]
+                st.recover(study_)
+                st.optimise(sub, study_, dists, evaluate)
+
+            if falsifier is None:  # the default falsifier sits above tune: fetched on demand
+                from ..falsify.rounds import falsify_round as falsifier
+            from .loop import close_loop
+
+            study, train_draws, rounds = close_loop(
+                spec=spec,
+                out=out,
+                study=study,
+                train_draws=train_draws,
+                fingerprint=fingerprint,
+                gains_of_params=lambda p: gains_of(spec, base, p),
+                optimise_round=optimise_round,
+                falsifier=falsifier,
+                client=cl,
+                say=say,
+            )
+            train = [variation(d, N) for d in train_draws]
         search_s = time.perf_counter() - started
         session = {
             "trials_run": len(st.counted(study)) - done0,
@@ -150,7 +183,7 @@ def tune(
         }
         sessions = list(study.user_attrs.get("sessions", [])) + [session]
         study.set_user_attr("sessions", sessions)
-        from .report import write_outputs
+        from .report import FAILED, TUNED, write_outputs
 
         report = write_outputs(
             spec=spec,
@@ -161,6 +194,7 @@ def tune(
             setup=setup,
             train=train,
             val_draws=val_draws,
+            rounds=rounds,
             client=cl,
             plots=plots,
             validate=validate,
@@ -175,7 +209,9 @@ def tune(
         feasible=report["trials"]["feasible"],
         validation=report.get("validation", []),
         report=report,
-        tuned_path=out / "tuned.toml" if (out / "tuned.toml").exists() else None,
+        tuned_path=out / TUNED if (out / TUNED).exists() else None,
+        passed=(report.get("verdict") or {}).get("passed"),
+        failed_path=out / FAILED if (out / FAILED).exists() else None,
     )
 
 
@@ -212,6 +248,22 @@ def _n_workers(client) -> int:
     return n_workers_of(client)
 
 
+def trial_bar(total: int, done: int, desc: str, enabled: bool):
+    """A tqdm bar of trials on stderr (None when not ``enabled``); tune and falsify."""
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total,
+        initial=min(done, total),
+        desc=desc,
+        unit="trial",
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+
+
 class _Bar:
     """tqdm on stderr: trials done / total, best feasible value so far, ETA."""
 
@@ -219,19 +271,8 @@ class _Bar:
         self.spec = spec
         done = st.counted(study)
         self.best = _best_value(spec, done)
-        self.bar = None
-        if enabled:
-            from tqdm import tqdm
-
-            self.bar = tqdm(
-                total=spec.trials,
-                initial=min(len(done), spec.trials),
-                desc=f"tune {spec.name}",
-                unit="trial",
-                file=sys.stderr,
-                dynamic_ncols=True,
-            )
-            self._postfix()
+        self.bar = trial_bar(spec.trials, len(done), f"tune {spec.name}", enabled)
+        self._postfix()
 
     def _postfix(self):
         if self.bar is not None:

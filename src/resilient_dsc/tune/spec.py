@@ -39,7 +39,7 @@ import hashlib
 import json
 import re
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +51,7 @@ from ..sweep.spec import (
     RandomAxis,
     number_field,
     positive_field,
+    relative_scenario,
     spec_from_dict,
 )
 
@@ -82,8 +83,9 @@ _TOP = {
     "objective",
     "constraints",
     "validation",
+    "falsify",
 }
-_GAIN = re.compile(r"^([A-Za-z]+)(?:\[(\d+)\])?$")
+GAIN_PATTERN = re.compile(r"^([A-Za-z]+)(?:\[(\d+)\])?$")
 MAX_TRIALS = 100_000
 MAX_SAMPLES = 100_000
 
@@ -115,6 +117,24 @@ class Solver:
 
 
 @dataclass(frozen=True)
+class FalsifyLoop:
+    """The ``[falsify]`` table: after the search, falsify the chosen gains and retune.
+
+    Each round runs ``trials`` falsifier trials (sampler ``sampler``) over the
+    ``[uncertainty]`` box against the ``[constraints]``; when it finds violations, the
+    ``add`` worst profiles join the training set and the study continues for
+    ``retune_trials`` trials; the loop stops when a round finds nothing, or after ``rounds``
+    retunes (the last gains are falsified once more, for the report).
+    """
+
+    rounds: int = 3
+    trials: int = 64
+    add: int = 4
+    retune_trials: int = 64
+    sampler: str = "tpe"
+
+
+@dataclass(frozen=True)
 class TuneSpec:
     """A validated tuning problem (see the module docstring for the layout)."""
 
@@ -142,6 +162,7 @@ class TuneSpec:
     batch: int = 8  #: trials asked together, evaluated in parallel, told in order
     solver: Solver = Solver()
     validation_solver: Solver = Solver()
+    falsify: FalsifyLoop | None = None  #: close the loop with the falsifier (None: off)
     source: str = "<dict>"
 
     @property
@@ -163,6 +184,7 @@ class TuneSpec:
             "validation_seed",
             "validation_suggest",
             "validation_solver",
+            "falsify",
         ):
             data.pop(key)
         data.pop("source")
@@ -175,19 +197,7 @@ def load_tune_spec(path: str | Path) -> TuneSpec:
     path = Path(path)
     src = str(path)
     data = read_toml_file(path)
-    spec = tune_spec_from_dict(data, source=src, default_name=path.stem)
-    from ..scenarios.registry import SHIPPED
-
-    s = spec.scenario
-    if s not in SHIPPED and not s.startswith("ring:") and not Path(s).is_absolute():
-        candidate = path.parent / s
-        try:
-            found = candidate.exists()
-        except (OSError, ValueError):  # a name the OS refuses: loading it reports the error
-            found = False
-        if found:
-            spec = replace(spec, scenario=str(candidate))
-    return spec
+    return relative_scenario(tune_spec_from_dict(data, source=src, default_name=path.stem), path)
 
 
 def tune_spec_from_dict(
@@ -198,34 +208,17 @@ def tune_spec_from_dict(
     def fail(fld: str, msg: str):  # one line whatever the keys hold (newlines, very long)
         raise InputError(f"{source}: {one_line(fld, 120)}: {one_line(msg)}")
 
-    if not isinstance(data, Mapping):
-        fail("file", "top level must be a table")
-    for key in data:
-        if key not in _TOP:
-            fail(str(key), f"unknown field (known: {', '.join(sorted(_TOP))})")
-    name = data.get("name", default_name)
-    if not isinstance(name, str) or not name.strip():
-        fail("name", f"must be a non-empty string, got {name!r}")
-    scenario = data.get("scenario")
-    if scenario is None:
-        fail("scenario", "missing: a shipped name (example1, example2) or a .toml path")
-    if not isinstance(scenario, str) or not scenario.strip():
-        fail("scenario", f"must be a non-empty string, got {scenario!r}")
+    name, scenario, horizon = header_fields(data, _TOP, default_name, fail)
     controller = data.get("controller", "proposed")
     if controller not in CONTROLLER_TYPES:
         fail("controller", f"must be one of {', '.join(CONTROLLER_TYPES)}, got {controller!r}")
-    horizon = data.get("horizon")
-    if horizon is not None:
-        horizon = positive_field(horizon, "horizon", fail)
-        if horizon <= 5.0:
-            fail("horizon", f"must exceed the 5 s ultimate-bound window, got {horizon}")
-    trials = _count(data.get("trials"), "trials", fail, lo=1, hi=MAX_TRIALS)
-    seed = _count(data.get("seed", 0), "seed", fail, lo=0)
+    trials = count_field(data.get("trials"), "trials", fail, lo=1, hi=MAX_TRIALS)
+    seed = count_field(data.get("seed", 0), "seed", fail, lo=0)
     sampler = data.get("sampler", "tpe")
     if sampler not in SAMPLERS:
         fail("sampler", f"must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
-    batch = _count(data.get("batch", 8), "batch", fail, lo=1, hi=1024)
-    solver = _solver(data, "", fail)
+    batch = count_field(data.get("batch", 8), "batch", fail, lo=1, hi=1024)
+    solver = solver_of(data, "", fail)
 
     free, per_subsystem = _free(data.get("free"), controller, fail)
     axes, samples, training_seed = _uncertainty(data.get("uncertainty"), seed, source, fail)
@@ -263,11 +256,36 @@ def tune_spec_from_dict(
         batch=batch,
         solver=solver,
         validation_solver=v_solver,
+        falsify=_falsify_loop(data.get("falsify"), batch, fail),
         source=source,
     )
 
 
 # ----------------------------------------------------------------------------- tables
+def header_fields(data, known: set[str], default_name: str, fail) -> tuple[str, str, float | None]:
+    """The top-level table's keys checked against ``known``; ``name``, ``scenario``, ``horizon``
+    (> 5 s, the ultimate-bound window) of a tune or falsify spec."""
+    if not isinstance(data, Mapping):
+        fail("file", "top level must be a table")
+    for key in data:
+        if key not in known:
+            fail(str(key), f"unknown field (known: {', '.join(sorted(known))})")
+    name = data.get("name", default_name)
+    if not isinstance(name, str) or not name.strip():
+        fail("name", f"must be a non-empty string, got {name!r}")
+    scenario = data.get("scenario")
+    if scenario is None:
+        fail("scenario", "missing: a shipped name (example1, example2) or a .toml path")
+    if not isinstance(scenario, str) or not scenario.strip():
+        fail("scenario", f"must be a non-empty string, got {scenario!r}")
+    horizon = data.get("horizon")
+    if horizon is not None:
+        horizon = positive_field(horizon, "horizon", fail)
+        if horizon <= 5.0:
+            fail("horizon", f"must exceed the 5 s ultimate-bound window, got {horizon}")
+    return name, scenario, horizon
+
+
 def _table(value, fld: str, fail, what: str) -> Mapping:
     if value is None:
         fail(fld, f"missing: a [{fld}] table ({what})")
@@ -287,7 +305,7 @@ def _free(value, controller: str, fail) -> tuple[tuple[FreeGain, ...], bool]:
         if key == "per_subsystem":
             continue
         fld = f"free.{key}"
-        m = _GAIN.match(str(key))
+        m = GAIN_PATTERN.match(str(key))
         if not m or m.group(1) not in GAIN_FIELDS:
             fail(fld, f"unknown gain (known: {', '.join(GAIN_FIELDS)}; vector entry: alpha[1])")
         field, index = m.group(1), m.group(2)
@@ -332,27 +350,39 @@ def _free(value, controller: str, fail) -> tuple[tuple[FreeGain, ...], bool]:
 
 def _uncertainty(value, seed: int, source: str, fail):
     table = _table(value, "uncertainty", fail, "samples and axis = {uniform = [lo, hi]}")
-    samples = _count(table.get("samples"), "uncertainty.samples", fail, lo=1, hi=MAX_SAMPLES)
-    t_seed = _count(table.get("seed", seed), "uncertainty.seed", fail, lo=0)
+    samples = count_field(table.get("samples"), "uncertainty.samples", fail, lo=1, hi=MAX_SAMPLES)
+    t_seed = count_field(table.get("seed", seed), "uncertainty.seed", fail, lo=0)
     axes = {k: v for k, v in table.items() if k not in ("samples", "seed")}
+    return uncertainty_axes(axes, source, fail), samples, t_seed
+
+
+def uncertainty_axes(axes: Mapping, source: str, fail) -> tuple[RandomAxis, ...]:
+    """The axes of an ``[uncertainty]`` table (without samples/seed), validated.
+
+    The sweep-spec reader checks axes and distributions (so tune specs, falsify specs and
+    sweep specs accept the same ones); its ``random.<axis>`` field names read
+    ``uncertainty.<axis>`` here.
+    """
     for k in axes:
         if k not in AXES:
             fail(f"uncertainty.{k}", f"unknown axis (known: {', '.join(AXES)})")
     if not axes:
         fail("uncertainty", "no axis: add e.g. x0_scale = {uniform = [0.5, 1.5]}")
-    # the sweep reader validates axes and distributions; its fields read random.<axis>
+    sine = {"phi_amplitude", "phi_frequency"}
+    if any(k.startswith("phi_") for k in axes) and not sine <= set(axes):
+        missing = sorted(sine - set(axes))[0]
+        fail(
+            f"uncertainty.{missing}",
+            "missing: phi_i(t) = 1 + a sin(w t + p_i) needs both phi_amplitude and phi_frequency",
+        )
     try:
         sweep = spec_from_dict(
-            {
-                "scenario": "tune",
-                "stable_bound": 1.0,
-                "random": {"samples": samples, "seed": t_seed, **axes},
-            },
+            {"scenario": "tune", "stable_bound": 1.0, "random": {"samples": 1, **axes}},
             source=source,
         )
     except InputError as exc:
         raise InputError(_renamed(str(exc))) from None
-    return sweep.random, samples, t_seed
+    return sweep.random
 
 
 def _renamed(message: str) -> str:
@@ -428,17 +458,46 @@ def _validation(value, training_seed: int, fail):
     suggest = value.get("suggest", True)
     if not isinstance(suggest, bool):
         fail("validation.suggest", f"must be true or false, got {suggest!r}")
-    samples = _count(value.get("samples", 200), "validation.samples", fail, lo=1, hi=MAX_SAMPLES)
-    seed = _count(value.get("seed", training_seed + 1000), "validation.seed", fail, lo=0)
+    samples = count_field(
+        value.get("samples", 200), "validation.samples", fail, lo=1, hi=MAX_SAMPLES
+    )
+    seed = count_field(value.get("seed", training_seed + 1000), "validation.seed", fail, lo=0)
     if seed == training_seed:
         fail(
             "validation.seed",
             f"must differ from the training seed {training_seed}: the validation set is held out",
         )
-    return samples, seed, suggest, _solver(value, "validation.", fail)
+    return samples, seed, suggest, solver_of(value, "validation.", fail)
 
 
-def _solver(table: Mapping, prefix: str, fail) -> Solver:
+def _falsify_loop(value, batch: int, fail) -> FalsifyLoop | None:
+    if value is None:
+        return None
+    if not isinstance(value, Mapping):
+        fail("falsify", "must be a table: rounds, trials, add (optional retune_trials, sampler)")
+    known = ("rounds", "trials", "add", "retune_trials", "sampler")
+    extra = sorted(set(value) - set(known))
+    if extra:
+        fail(f"falsify.{extra[0]}", f"unknown key (known: {', '.join(known)})")
+    d = FalsifyLoop()
+    rounds = count_field(value.get("rounds", d.rounds), "falsify.rounds", fail, lo=1, hi=50)
+    trials = count_field(value.get("trials", d.trials), "falsify.trials", fail, lo=1, hi=MAX_TRIALS)
+    add = count_field(value.get("add", d.add), "falsify.add", fail, lo=1, hi=1000)
+    retune = count_field(
+        value.get("retune_trials", max(d.retune_trials, batch)),
+        "falsify.retune_trials",
+        fail,
+        lo=1,
+        hi=MAX_TRIALS,
+    )
+    sampler = value.get("sampler", d.sampler)
+    if sampler not in ("tpe", "cmaes", "random"):
+        fail("falsify.sampler", f"must be one of tpe, cmaes, random, got {sampler!r}")
+    return FalsifyLoop(rounds, trials, add, retune, sampler)
+
+
+def solver_of(table: Mapping, prefix: str, fail) -> Solver:
+    """The optional method/rtol/atol/max_nfev/divergence_bound fields of a table."""
     method = table.get("method")
     if method is not None and method not in _METHODS:
         fail(f"{prefix}method", f"must be one of {', '.join(_METHODS)}, got {method!r}")
@@ -448,7 +507,7 @@ def _solver(table: Mapping, prefix: str, fail) -> Solver:
     atol = None if atol is None else positive_field(atol, f"{prefix}atol", fail)
     max_nfev = table.get("max_nfev")
     if max_nfev is not None:
-        max_nfev = _count(max_nfev, f"{prefix}max_nfev", fail, lo=1)
+        max_nfev = count_field(max_nfev, f"{prefix}max_nfev", fail, lo=1)
     bound = table.get("divergence_bound")
     if bound is not None:
         bound = positive_field(bound, f"{prefix}divergence_bound", fail)
@@ -456,7 +515,8 @@ def _solver(table: Mapping, prefix: str, fail) -> Solver:
 
 
 # ----------------------------------------------------------------------------- scalars
-def _count(value, fld: str, fail, *, lo: int, hi: int | None = None) -> int:
+def count_field(value, fld: str, fail, *, lo: int, hi: int | None = None) -> int:
+    """An integer in [lo, hi] (bools refused); ``fail(fld, message)`` otherwise."""
     if value is None:
         fail(fld, "missing: an integer")
     if isinstance(value, bool) or not isinstance(value, int):
