@@ -18,10 +18,10 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 run: $(VENV)/.installed  ## reproduce the paper into out/
 	$(BIN)/resilient-dsc reproduce --out $(OUT)
 
-test: $(VENV)/.installed  ## the test suite (slow tests deselected)
+test: $(VENV)/.installed docs/node_modules/.installed  ## the test suite (slow tests deselected)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
-test-all: $(VENV)/.installed
+test-all: $(VENV)/.installed docs/node_modules/.installed
 	$(BIN)/python -m pytest -q -m ""
 
 lint: $(VENV)/.installed
@@ -35,8 +35,16 @@ format: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(BIN)/resilient-dsc bench
 
-docs: $(VENV)/.installed  ## the documentation site into docs/_build/html (warnings are errors)
+# KaTeX (typesets the equations when the site is built; its CSS and fonts ship with the site),
+# pinned by docs/package-lock.json. Errors only: commander, the CLI of KaTeX that the build does
+# not use, declares a newer Node.js than katex.min.js needs.
+NPM ?= npm
+docs/node_modules/.installed: docs/package.json docs/package-lock.json
+	$(NPM) ci --prefix docs --loglevel=error --no-audit --no-fund
+	touch $@
+
+docs: $(VENV)/.installed docs/node_modules/.installed  ## the site into docs/_build/html (warnings are errors)
 	$(BIN)/sphinx-build -W --keep-going -b html docs docs/_build/html
 
 clean:
-	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(OUT) .pytest_cache .ruff_cache docs/node_modules docs/_build

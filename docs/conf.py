@@ -5,15 +5,15 @@ Build: ``make docs`` (``sphinx-build -W --keep-going -b html docs docs/_build/ht
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "src"))
+
+import sphinxcontrib.katex  # noqa: E402
 
 import resilient_dsc  # noqa: E402
 
@@ -31,32 +31,53 @@ extensions = [
 ]
 
 
-def _kpsewhich(name: str) -> bool:
-    """Whether LaTeX finds the file ``name``."""
-    found = subprocess.run(["kpsewhich", name], capture_output=True, text=True, check=False)
-    return bool(found.stdout.strip())
+# Equations: KaTeX typesets every formula when the site is built (sphinxcontrib-katex with
+# katex_prerender: one Node.js process per build, fed over a Unix socket), and the site carries
+# KaTeX's stylesheet and fonts in _static/katex/, so a page opened from file:// on a machine
+# with no network shows typeset equations and asks for nothing outside the site
+# (tests/test_docs_offline.py loads the pages in headless Chromium and checks both).
+# Measured on this repository (2-core machine), whole sphinx-build and the method page as a
+# browser loads it (HTML, CSS, JS, fonts, figures):
+#   KaTeX 0.19 prerendered (chosen)  6.4 s build, method page 0.88 MB, no script runs,
+#                                    _static of the site 0.7 MB
+#   MathJax 3.2 from npm, vendored   5.9 s build, 1.45 MB (1.16 MB of it tex-chtml.js),
+#                                    typeset in the reader's browser, 20 MB of files to ship
+#   MathJax 4.1 from npm, vendored   8.9 s build, 1.76 MB, loads a speech worker; its font
+#                                    path defaults to a CDN and must be redirected
+# KaTeX wins: equations are in the HTML (no flash of raw TeX, nothing to run, readable with
+# scripts disabled), a formula KaTeX cannot typeset stops the build instead of showing red
+# text to a reader, and the least is shipped. No PyPI package keeps MathJax 3/4 or KaTeX's
+# fonts current, so KaTeX comes from the npm registry, pinned in docs/package.json and
+# docs/package-lock.json; `make docs` runs `npm ci --prefix docs` (Node.js >= 18).
+_KATEX = Path(__file__).resolve().parent / "node_modules" / "katex" / "dist"
+_STATIC = Path(__file__).resolve().parent / "_build" / "static-katex"
+
+if not (_KATEX / "katex.min.js").is_file():
+    raise RuntimeError(
+        f"KaTeX is not installed in {_KATEX.parent.parent}: run `npm ci --prefix docs` "
+        "(or `make docs`, which does)"
+    )
 
 
-# Equations render offline as PNG when LaTeX and dvipng are installed; otherwise MathJax
-# (which needs network access in the reader's browser). The TeX source is the same.
-if shutil.which("latex") and shutil.which("dvipng"):
-    extensions.append("sphinx.ext.imgmath")
-    imgmath_image_format = "png"
-    imgmath_font_size = 12
-    imgmath_dvipng_args = ["-gamma", "1.5", "-D", "120", "-bg", "Transparent"]
-    # with preview.sty (Debian: preview-latex-style) inline math sits on the text baseline
-    imgmath_use_preview = _kpsewhich("preview.sty")
-    # texlive-latex-base and -recommended suffice: _tex/ holds a stand-in for anyfontsize
-    # (texlive-latex-extra), used only when the real package is not installed
-    if not _kpsewhich("anyfontsize.sty"):
-        os.environ["TEXINPUTS"] = f"{Path(__file__).resolve().parent / '_tex'}:" + os.environ.get(
-            "TEXINPUTS", ""
-        )
-else:
-    extensions.append("sphinx.ext.mathjax")
+def _stage_katex() -> None:
+    """Copy KaTeX's stylesheet and WOFF2 fonts (all that browsers of today load) to _static."""
+    fonts = _STATIC / "katex" / "fonts"
+    fonts.mkdir(parents=True, exist_ok=True)
+    shutil.copy2(_KATEX / "katex.min.css", fonts.parent)
+    for font in (_KATEX / "fonts").glob("*.woff2"):
+        shutil.copy2(font, fonts)
+
+
+_stage_katex()
+extensions.append("sphinxcontrib.katex")
+katex_prerender = True
+katex_js_path = str(_KATEX / "katex.min.js")  # the renderer of the same release as the CSS
+katex_css_path = "katex/katex.min.css"
+# a formula KaTeX cannot parse fails the build (the default would render it as red text)
+sphinxcontrib.katex.KATEX_DEFAULT_OPTIONS["throwOnError"] = True
 
 source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb"}
-exclude_patterns = ["_build", "_tex", "img/*.md", "**.ipynb_checkpoints"]
+exclude_patterns = ["_build", "node_modules", "img/*.md", "**.ipynb_checkpoints"]
 root_doc = "index"
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
@@ -77,7 +98,7 @@ napoleon_use_ivar = True  # "Attributes" as fields: no duplicate of a documented
 
 html_theme = "furo"
 html_title = f"resilient-dsc {release}"
-html_static_path: list[str] = []
+html_static_path: list[str] = [str(_STATIC)]
 
 suppress_warnings = ["myst.header"]
 
