@@ -15,6 +15,7 @@ except in CI (``CI=true``), where a missing piece is a failure.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -141,6 +142,30 @@ def test_page_typesets_its_equations_with_no_network(site, browser, source, html
         assert inline > 50
         assert {"KaTeX_Main", "KaTeX_Math"} <= {f.strip("\"'") for f in fonts}, fonts
         assert first is not None and first["height"] > 30  # three aligned rows of (1)
+
+
+_HIDDEN = re.compile(r"<(annotation|pre|code|script)\b.*?</\1>", re.S)  # TeX source, code
+_RAW_TEX = re.compile(r"\\begin\{|\\\(|\\\[|\$\$")
+_RESOURCE = re.compile(r"<(?:script|img|link|source|iframe)\b[^>]*?\b(?:src|href)=\"([^\"]*)\"")
+
+
+def test_every_page_is_typeset_and_self_contained(site):
+    """No page of the site shows raw TeX or names a script, style or image outside the site."""
+    pages = sorted(p for p in site.glob("*.html"))
+    assert {"method.html", "tuning.html", "tutorial.html"} <= {p.name for p in pages}
+    raw, remote, typeset = {}, {}, {}
+    for page in pages:
+        html = page.read_text(encoding="utf-8")
+        shown = _HIDDEN.sub("", html)
+        if _RAW_TEX.search(shown):
+            raw[page.name] = _RAW_TEX.search(shown).group(0)
+        urls = [u for u in _RESOURCE.findall(html) if re.match(r"[a-z][a-z0-9+.-]*:", u)]
+        if [u for u in urls if not u.startswith("data:")]:
+            remote[page.name] = urls
+        typeset[page.name] = shown.count('class="katex"')
+    assert not raw, f"raw TeX on pages: {raw}"
+    assert not remote, f"resources from outside the site: {remote}"
+    assert typeset["method.html"] > 150 and typeset["tutorial.html"] > 0, typeset
 
 
 def test_a_request_to_the_network_is_caught(browser, tmp_path):
