@@ -7,8 +7,12 @@ from __future__ import annotations
 
 import re
 import shutil
+import socket
+import subprocess
 import sys
+import time
 from pathlib import Path
+from subprocess import PIPE
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "src"))
@@ -75,6 +79,35 @@ katex_js_path = str(_KATEX / "katex.min.js")  # the renderer of the same release
 katex_css_path = "katex/katex.min.css"
 # a formula KaTeX cannot parse fails the build (the default would render it as red text)
 sphinxcontrib.katex.KATEX_DEFAULT_OPTIONS["throwOnError"] = True
+# a loaded 2-core CI machine can starve Node.js for seconds: the library's 5 s limits are too short
+sphinxcontrib.katex.STARTUP_TIMEOUT = 60.0
+sphinxcontrib.katex.RENDER_TIMEOUT = 60.0
+
+
+def _start_katex_server(cls, rundir: Path, timeout: float):
+    """sphinxcontrib-katex's server start, retrying the connection until Node.js listens.
+
+    The library connects once, as soon as the socket file exists; Node.js creates the file when
+    it binds, a moment before it listens, so on a loaded machine that one connect can be
+    refused, which crashed the build and left the Node.js process running.
+    """
+    path = rundir / "katex.sock"
+    process = subprocess.Popen(cls.build_command(socket=path), stdin=PIPE, stdout=PIPE, cwd=rundir)
+    deadline = time.monotonic() + timeout
+    while True:
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            sock.connect(str(path))
+            return process, sock
+        except (FileNotFoundError, ConnectionRefusedError):
+            sock.close()
+            if process.poll() is not None or time.monotonic() > deadline:
+                process.kill()
+                raise cls.timeout_error(timeout) from None
+            time.sleep(0.01)
+
+
+sphinxcontrib.katex.KaTeXServer.start_server_process = classmethod(_start_katex_server)
 
 source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb"}
 exclude_patterns = ["_build", "node_modules", "img/*.md", "**.ipynb_checkpoints"]
