@@ -42,17 +42,18 @@ extensions = [
 # (tests/test_docs_offline.py loads the pages in headless Chromium and checks both).
 # Measured on this repository (2-core machine), whole sphinx-build and the method page as a
 # browser loads it (HTML, CSS, JS, fonts, figures):
-#   KaTeX 0.19 prerendered (chosen)  6.4 s build, method page 0.88 MB, no script runs,
-#                                    _static of the site 0.7 MB
+#   KaTeX 0.19 prerendered (chosen)  6.4 s build, method page 0.89 MB (its HTML 0.64 MB,
+#                                    39 kB gzipped), no script for the math, 0.33 MB of
+#                                    KaTeX CSS and fonts in the site
 #   MathJax 3.2 from npm, vendored   5.9 s build, 1.45 MB (1.16 MB of it tex-chtml.js),
-#                                    typeset in the reader's browser, 20 MB of files to ship
+#                                    typeset in the reader's browser, its es5/ folder is 20 MB
 #   MathJax 4.1 from npm, vendored   8.9 s build, 1.76 MB, loads a speech worker; its font
 #                                    path defaults to a CDN and must be redirected
 # KaTeX wins: equations are in the HTML (no flash of raw TeX, nothing to run, readable with
 # scripts disabled), a formula KaTeX cannot typeset stops the build instead of showing red
 # text to a reader, and the least is shipped. No PyPI package keeps MathJax 3/4 or KaTeX's
 # fonts current, so KaTeX comes from the npm registry, pinned in docs/package.json and
-# docs/package-lock.json; `make docs` runs `npm ci --prefix docs` (Node.js >= 18).
+# docs/package-lock.json; `make docs` runs `npm ci --prefix docs` (Node.js 20 here).
 _KATEX = Path(__file__).resolve().parent / "node_modules" / "katex" / "dist"
 _STATIC = Path(__file__).resolve().parent / "_build" / "static-katex"
 
