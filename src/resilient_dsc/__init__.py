@@ -10,12 +10,14 @@ Public API::
 from .control import DominationGains, ProposedGains
 from .design import DesignReport, check
 from .falsify import FalsifyResult, falsify
+from .front import simulate
+from .robust_tune import tune
 from .scenarios import Scenario, ScenarioError, list_scenarios, load_scenario
 from .scenarios.ring import pendulum_ring
-from .sim import SimulationFailed, SimulationResult, choose_domination_L, simulate
+from .sim import SimulationFailed, SimulationResult, choose_domination_L
 from .sim.batch import simulate_batch
 from .sweep import sweep
-from .tune import TuneResult, tune
+from .tune import TuneResult
 
 __version__ = "0.1.0"
 

@@ -17,10 +17,10 @@ from fuzz._fuzz import COUNTS, FAST, SLOW, bounded, event, scenario_bases
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from resilient_dsc import simulate
 from resilient_dsc.cli import main as cli
 from resilient_dsc.errors import InputError
 from resilient_dsc.scenarios import scenario_from_dict
-from resilient_dsc.sim import simulate
 from resilient_dsc.sim.gain_rule import GainRuleError
 from resilient_dsc.sim.result import SimulationResult
 

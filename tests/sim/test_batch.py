@@ -110,3 +110,18 @@ def test_variation_keys_documented():
     for key in VARIATION_KEYS:
         assert f"``{key}``" in batch.__doc__
     assert math.isfinite(len(VARIATION_KEYS))
+
+
+def test_batch_run_takes_the_steps_of_simulate():
+    """With no method named, a batch run is the run ``simulate`` makes: same method (the
+    automatic choice), same steps, same right-hand-side calls."""
+    from resilient_dsc import simulate
+
+    kw = {"horizon": 4.0, "rtol": 1e-6, "atol": 1e-9}
+    alone = simulate("example2", **kw)
+    (run,) = simulate_batch("example2", [{}], **kw)
+    assert run["stats"]["method"] in alone.stats["choice"]
+    assert run["stats"]["choice"].startswith(f"auto: {run['stats']['method']}")
+    assert run["stats"]["nfev"] == alone.stats["nfev"]
+    named = simulate_batch("example2", [{}], method="DOP853", **kw)[0]
+    assert named["stats"]["choice"] == "as given" and named["stats"]["nfev"] != run["stats"]["nfev"]

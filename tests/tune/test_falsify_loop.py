@@ -8,10 +8,10 @@ import json
 
 import pytest
 
-from resilient_dsc import load_scenario, simulate
+from resilient_dsc import load_scenario, simulate, tune
 from resilient_dsc.cli import main as cli_main
 from resilient_dsc.errors import InputError
-from resilient_dsc.tune import load_tune_spec, tune
+from resilient_dsc.tune import load_tune_spec
 from resilient_dsc.tune.verdict import runs_needed, upper_bound
 
 from .helpers import spec_text
@@ -97,3 +97,11 @@ def test_bad_falsify_table_one_line_exit_2(tmp_path, capsys, table, field, words
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1
     assert err[0].startswith(f"error: {path}: {field}: ") and words in err[0]
+
+
+def test_tune_package_alone_takes_the_falsifier_as_an_argument(tmp_path):
+    """``tune`` sits below ``falsify``: its own entry point never imports the falsifier."""
+    from resilient_dsc.tune.api import tune as tune_alone
+
+    with pytest.raises(InputError, match=r"\[falsify\] table needs a falsifier"):
+        tune_alone(_spec(tmp_path), out=tmp_path / "out", progress=False, plots=False)

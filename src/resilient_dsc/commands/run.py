@@ -15,9 +15,9 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..errors import InputError
+from ..front import simulate
 from ..report import summary_table
 from ..scenarios import load_scenario
-from ..sim import simulate
 from ..sim.reference import COMPILED_ONLY_METHODS, METHODS
 from ._args import positive
 

@@ -50,7 +50,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..tune import load_tune_spec, tune
+    from ..robust_tune import tune
+    from ..tune import load_tune_spec
 
     spec = load_tune_spec(args.spec)
     res = tune(

@@ -186,7 +186,7 @@ def default_box(scenario: Scenario, u_max: Sequence[float]) -> dict[str, tuple[f
 
 def simulated_u_max(scenario: Scenario) -> tuple[list[float], str]:
     """max |u_i| of one reference simulation of the scenario as given, and a description."""
-    from ..sim import simulate
+    from ..front import simulate
 
     result = simulate(scenario, backend="reference")
     out = []

@@ -75,7 +75,7 @@ def run_study(
 ) -> list[dict]:
     """Run both sweeps (plus ``extra`` values per example, default :data:`EXTRA`); return one
     row per run (see :func:`_row` for the keys)."""
-    from ..sim import simulate
+    from ..front import simulate
 
     horizons = horizons or {}
     extra = EXTRA if extra is None else extra
@@ -301,7 +301,7 @@ def _plot_saturated_run(path: Path, example: str = "example1", u_max: float = 50
     and without ``u_max`` (first 6 s)."""
     from matplotlib.figure import Figure
 
-    from ..sim import simulate
+    from ..front import simulate
 
     runs = [
         ("continuous, no limit", simulate(example, backend="reference", horizon=6.0)),

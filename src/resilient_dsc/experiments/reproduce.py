@@ -8,8 +8,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .._atomic import write_text
+from ..front import simulate
 from ..report import summary_rows, summary_table
-from ..sim import SimulationResult, simulate
+from ..sim import SimulationResult
 
 EXAMPLES = ("example1", "example2")
 CONTROLLERS = ("proposed", "domination", "nonadaptive")

@@ -13,7 +13,7 @@ COLOURS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:
 
 def trajectory_figure(spec: FalsifySpec, scenario, gains, worst, setup) -> Figure:
     """x_{i,1}(t) and phi_i(t): the scenario's own profile (dashed) vs the worst one (solid)."""
-    from ..sim.simulate import simulate
+    from ..front import simulate
 
     solver = {k: v for k, v in dict(setup.solver).items() if k != "max_nfev"}
     nominal = simulate(

@@ -72,8 +72,8 @@ def write_worst(spec: FalsifySpec, sc, out: Path, worst: dict) -> Path:
 
 def reproduce(path: Path, setup) -> dict:
     """Run ``worst.toml`` as ``resilient-dsc run`` would (its own horizon and [solver])."""
+    from ..front import simulate
     from ..scenarios import load_scenario
-    from ..sim.simulate import simulate
 
     solver = dict(setup.solver)
     res = simulate(load_scenario(path), max_nfev=solver.get("max_nfev"))

@@ -4,7 +4,7 @@ from .closed_loop import ClosedLoop
 from .gain_rule import L_GRID, GainRuleError, choose_domination_L
 from .reference import METHODS, ReferenceOptions
 from .result import SimulationFailed, SimulationResult
-from .simulate import output_grid, resolve_gains, simulate
+from .simulate import output_grid, resolve_gains, simulate_loop
 
 __all__ = [
     "L_GRID",
@@ -17,5 +17,5 @@ __all__ = [
     "choose_domination_L",
     "output_grid",
     "resolve_gains",
-    "simulate",
+    "simulate_loop",
 ]

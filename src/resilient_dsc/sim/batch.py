@@ -42,7 +42,7 @@ from ..errors import InputError
 from ..scenarios import Scenario, load_scenario
 from ..scenarios.expr import Binary, Call, Expr, Num, Var
 from .result import SETTLING_THRESHOLD, STATUS_MESSAGES, ULTIMATE_WINDOW
-from .simulate import BACKENDS, resolve_gains, run_settings, simulate
+from .simulate import BACKENDS, choose_method, resolve_gains, run_settings, simulate_loop
 
 VARIATION_KEYS = ("x0", "x0_scale", "gains", "phi_amplitude", "phi_sine")
 SINE_KEYS = ("amplitude", "frequency", "phase")
@@ -250,7 +250,10 @@ def simulate_batch(
     return_trajectories : bool
         Also return each run's :class:`SimulationResult` under ``"result"`` (runs one by one).
     horizon, output_step, method, rtol, atol, max_step, divergence_bound, max_nfev
-        As in :func:`simulate`.
+        As in :func:`simulate`; with ``method`` unset the method is the one
+        :func:`simulate`'s automatic choice takes for the base scenario (so a run of the batch
+        takes the steps of the same run through ``simulate``); each run's ``stats`` names
+        the ``method`` and the ``choice``.
     progress : bool
         Print ``batch: done/total runs`` to stderr between chunks.
 
@@ -275,9 +278,31 @@ def simulate_batch(
         divergence_bound=divergence_bound,
         max_nfev=max_nfev,
     )
+    choice = "as given"
+    if method is None:  # simulate's automatic choice of the method: the same steps
+        method, why = _auto_method(scenario, controller, given)
+        given["method"] = method
+        choice = f"auto: {method}: {why}"
     if backend == "reference" or return_trajectories:
-        return _one_by_one(scenario, variations, controller, backend, given, progress)
-    return _compiled(scenario, variations, controller, workers, given, progress)
+        runs = _one_by_one(scenario, variations, controller, backend, given, progress)
+    else:
+        runs = _compiled(scenario, variations, controller, workers, given, progress)
+    for run in runs:
+        run["stats"].update(method=given["method"], choice=choice)
+    return runs
+
+
+def _auto_method(scenario: Scenario, controller, given: dict) -> tuple[str, str]:
+    """The method :func:`simulate` would choose for the base scenario, and why."""
+    from ..control import make_controller
+    from .closed_loop import ClosedLoop
+
+    solver = {k: v for k, v in given.items() if k not in ("horizon", "output_step")}
+    grid, opts = run_settings(scenario, given["horizon"], given["output_step"], **solver)
+    gains = resolve_gains(scenario, controller)
+    return choose_method(
+        ClosedLoop(scenario.plant, [make_controller(g) for g in gains]), opts, grid
+    )
 
 
 def _one_by_one(scenario, variations, controller, backend, given, progress) -> list[dict]:
@@ -285,7 +310,7 @@ def _one_by_one(scenario, variations, controller, backend, given, progress) -> l
     out = []
     for k, var in enumerate(variations):
         sc = apply_variation(scenario.with_gains(base_gains), var, k)
-        res = simulate(sc, backend=backend, **given)
+        res = simulate_loop(sc, backend=backend, **given)
         out.append(
             {
                 "run": k,
@@ -313,8 +338,8 @@ def _compiled(scenario, variations, controller, workers, given, progress) -> lis
 
     solver = {k: v for k, v in given.items() if k not in ("horizon", "output_step")}
     grid, opts = run_settings(scenario, given["horizon"], given["output_step"], **solver)
-    args = driver_args(opts)
     base = resolve_gains(scenario, controller)
+    args = driver_args(opts)
     prep = prepare(scenario.plant, base)
     N, R = scenario.N, len(variations)
     kinds = [type(g) for g in base]

@@ -62,7 +62,7 @@ def nominal_is_stable(result) -> bool:
 @lru_cache(maxsize=64)
 def choose_domination_L(scenario, grid: tuple[float, ...] = L_GRID) -> float:
     """Smallest L on ``grid`` that stabilises the nominal (phi = 1) domination loop."""
-    from .simulate import simulate  # local import: simulate uses this module
+    from .simulate import simulate_loop as simulate  # local: simulate_loop uses this module
 
     nominal = scenario.nominal()
     tried = []

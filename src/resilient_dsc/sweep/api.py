@@ -33,7 +33,7 @@ def resolve_backend(choice: str, plan: Plan) -> tuple[str, str]:
     try:
         import resilient_dsc.sim.compiled  # noqa: F401
 
-        from ..sim.simulate import simulate
+        from ..front import simulate
         from .run import run_scenario
 
         point, controller = plan.units[0]

@@ -217,7 +217,7 @@ def run_one(
     base: Scenario, point: RunPoint, controller: str, settings: RunSettings
 ) -> dict[str, Any]:
     """Simulate one (run, controller) and return its result row (never raises)."""
-    from ..sim.simulate import simulate
+    from ..front import simulate
 
     t0 = time.perf_counter()
     try:

@@ -83,9 +83,15 @@ def tune(
     plots : write pareto.png, convergence.png, trajectories.png
     validate : run the validation set and write tuned.toml and the report
     falsifier : with a ``[falsify]`` table, the function that falsifies the chosen gains
-        between rounds (:func:`resilient_dsc.falsify.rounds.falsify_round`, the default)
+        between rounds; :func:`resilient_dsc.tune` passes
+        :func:`resilient_dsc.falsify.rounds.falsify_round`
     """
     spec = as_spec(spec)
+    if spec.falsify is not None and falsifier is None:  # falsify sits above tune
+        raise InputError(
+            f"{spec.source}: falsify: a [falsify] table needs a falsifier; call "
+            "resilient_dsc.tune (which passes resilient_dsc.falsify's) or pass falsifier="
+        )
     if trials is not None:
         if int(trials) < 1:
             raise InputError(f"--trials: must be >= 1, got {trials}")
@@ -156,8 +162,6 @@ def tune(
                 st.recover(study_)
                 st.optimise(sub, study_, dists, evaluate)
 
-            if falsifier is None:  # the default falsifier sits above tune: fetched on demand
-                from ..falsify.rounds import falsify_round as falsifier
             from .loop import close_loop
 
             study, train_draws, rounds = close_loop(

@@ -122,8 +122,8 @@ def convergence_figure(spec: TuneSpec, trials: list) -> Figure:
 
 def trajectories_figure(scenario, own, tuned, var: dict, draw: dict, setup) -> Figure:
     """x_{i,1}(t) and u_i(t): the scenario's own gains (dashed) vs tuned (solid), one profile."""
+    from ..front import simulate
     from ..sim.batch import apply_variation
-    from ..sim.simulate import simulate
 
     solver = dict(setup.solver)
     res = {}

@@ -113,7 +113,9 @@ def system_tuple(
     ph = np.ascontiguousarray(ph, dtype=np.float64).reshape(-1, 4)
     umax = np.ascontiguousarray(umax, dtype=np.float64)
     hold = np.zeros(umax.size + 1) if hold is None else np.ascontiguousarray(hold, np.float64)
-    return System(psi.it, psi.ft, psi.meta, phi.it, phi.ft, phi.meta, lay.sysint, cp, ph, umax, hold)
+    return System(
+        psi.it, psi.ft, psi.meta, phi.it, phi.ft, phi.meta, lay.sysint, cp, ph, umax, hold
+    )
 
 
 def tableau(method: str) -> tuple:
