@@ -139,5 +139,5 @@ def test_cli_refuses_a_missing_subsystem(tmp_path, capsys):
 def test_constants_round_trip_exactly():
     g = DominationGains(n=2, L=1.0 / 3.0)
     src = generate_c(g, 1, 0.1).source
-    m = re.search(r"static const double L = ([^;]+);", src)
+    m = re.search(r"static const law_gains GAINS = \{([^,}]+),", src)  # L first
     assert float(m.group(1)) == 1.0 / 3.0
