@@ -20,7 +20,7 @@ typedef enum { PHASE_INSTANTIATED, PHASE_INIT, PHASE_RUNNING, PHASE_TERMINATED }
 
 typedef struct {
     model_data m;
-    const fmi2CallbackFunctions *cb;
+    fmi2CallbackFunctions cb; /* a copy: the caller's struct need not outlive the call */
     char name[128];
     int logging;
     int dirty;
@@ -32,7 +32,7 @@ static void log_error(Instance *c, const char *fmt, ...)
     char buf[512];
     char *p;
     va_list ap;
-    if (!c || !c->cb || !c->cb->logger) {
+    if (!c || !c->cb.logger) {
         return;
     }
     va_start(ap, fmt);
@@ -43,7 +43,7 @@ static void log_error(Instance *c, const char *fmt, ...)
             *p = '?';
         }
     }
-    c->cb->logger(c->cb->componentEnvironment, c->name, fmi2Error, "logStatusError", buf);
+    c->cb.logger(c->cb.componentEnvironment, c->name, fmi2Error, "logStatusError", buf);
 }
 
 static void refresh(Instance *c)
@@ -81,7 +81,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!c) {
         return NULL;
     }
-    c->cb = functions;
+    if (functions) {
+        c->cb = *functions;
+    }
     snprintf(c->name, sizeof c->name, "%s", instanceName ? instanceName : "?");
     c->logging = loggingOn;
     if (fmuType != (MODEL_IS_CS ? fmi2CoSimulation : fmi2ModelExchange)) {
