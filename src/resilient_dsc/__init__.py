@@ -9,6 +9,7 @@ Public API::
 
 from .control import DominationGains, ProposedGains
 from .design import DesignReport, check
+from .export_fmu import export_fmu
 from .scenarios import Scenario, ScenarioError, list_scenarios, load_scenario
 from .scenarios.ring import pendulum_ring
 from .sim import SimulationFailed, SimulationResult, choose_domination_L, simulate
@@ -29,6 +30,7 @@ __all__ = [
     "TuneResult",
     "__version__",
     "check",
+    "export_fmu",
     "choose_domination_L",
     "list_scenarios",
     "load_scenario",

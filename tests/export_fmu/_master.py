@@ -5,7 +5,6 @@ first-step carry), so the only difference left is the controller's C against its
 
 from __future__ import annotations
 
-
 import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Model, FMU2Slave

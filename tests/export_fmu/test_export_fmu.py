@@ -57,9 +57,10 @@ def test_every_fmu_validates(name, tmp_path):
             n.startswith("binaries/") for n in names
         )
     md = read_model_description(str(paths[0]))
-    assert md.numberOfContinuousStates == ClosedLoop(
-        sc.plant, [make_controller(g) for g in resolve_gains(sc, None)]
-    ).n_states
+    assert (
+        md.numberOfContinuousStates
+        == ClosedLoop(sc.plant, [make_controller(g) for g in resolve_gains(sc, None)]).n_states
+    )
     names = {v.name for v in md.modelVariables}
     assert {"x1_1", "u1", "y1", "phi1", "x1_1_0", "D1", "b1_1", "kappa1_2"} <= names
     ctrl = read_model_description(str(paths[1]))
@@ -137,12 +138,13 @@ def test_the_c_function_table_is_the_grammar():
 def test_step_not_a_multiple_of_ts_is_refused_and_logged(tmp_path):
     from fmpy.fmi1 import FMICallException
     from fmpy.fmi2 import (
+        calloc,
+        fmi2CallbackAllocateMemoryTYPE,
         fmi2CallbackFreeMemoryTYPE,
         fmi2CallbackFunctions,
         fmi2CallbackLoggerTYPE,
-        fmi2CallbackAllocateMemoryTYPE,
+        free,
     )
-    from fmpy.fmi2 import calloc, free
 
     messages = []
 
@@ -175,7 +177,17 @@ def test_sources_compile_with_warnings_as_errors(tmp_path):
             zf.extractall(folder)
             assert not any(n.startswith("binaries/") for n in zf.namelist())
         proc = subprocess.run(
-            [CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-c", "model.c", "fmi2_glue.c"],
+            [
+                CC,
+                "-std=c99",
+                "-Wall",
+                "-Wextra",
+                "-Werror",
+                "-pedantic",
+                "-c",
+                "model.c",
+                "fmi2_glue.c",
+            ],
             cwd=folder / "sources",
             capture_output=True,
             text=True,
@@ -234,3 +246,20 @@ def test_shutil_is_only_used_to_find_a_compiler():
     assert fmu_package.find_compiler() == next(
         (c for c in fmu_package.COMPILERS if shutil.which(c)), None
     )
+
+
+@needs_cc
+def test_example_script_runs(tmp_path):
+    import sys
+
+    script = _root() / "examples" / "fmu_export.py"
+    proc = subprocess.run(
+        [sys.executable, str(script), "--horizon", "1", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("FMPy validation problems: []") == 2
+    diffs = [float(line.rsplit("=", 1)[1]) for line in proc.stdout.splitlines() if "max |" in line]
+    assert len(diffs) == 5 and max(diffs) < 1e-6

@@ -77,9 +77,7 @@ class LawCode:
 
     def initializer(self) -> str:
         """C initializer ``{...}`` of the struct with the gains' values."""
-        parts = [
-            _c(v[0]) if name in self.scalar else _array(v) for name, v in self.fields
-        ]
+        parts = [_c(v[0]) if name in self.scalar else _array(v) for name, v in self.fields]
         return "{" + ", ".join(parts) + "}"
 
 

@@ -14,7 +14,6 @@ import re
 import uuid
 from pathlib import Path
 
-from .. import __version__
 from .closed_loop import ModelSource, closed_loop_model
 from .controller import STEP_TOLERANCE, controller_model
 from .model_description import FmuInfo, model_description_xml
@@ -65,6 +64,7 @@ def export_fmu(
     InputError
         No such subsystem, an unsupported FMI version, a controller the FMU cannot carry.
     """
+    from .. import __version__
     from ..errors import InputError
     from ..export_c import DEFAULT_SAMPLE_PERIOD
     from ..realloop.options import realloop_spec
@@ -79,9 +79,7 @@ def export_fmu(
             f"{scenario.source}: fmi_version: FMI {fmi_version} is not generated; use 2 "
             "(FMI 2.0, read by FMPy, Simulink, OpenModelica, Dymola)"
         )
-    if subsystem is not None and not (
-        isinstance(subsystem, int) and 1 <= subsystem <= scenario.N
-    ):
+    if subsystem is not None and not (isinstance(subsystem, int) and 1 <= subsystem <= scenario.N):
         raise InputError(
             f"{scenario.source}: subsystem: {subsystem} is not a subsystem (1..{scenario.N})"
         )

@@ -39,7 +39,8 @@ C_FUNCTIONS: dict[str, str] = {
 
 #: helpers the emitted C may call (scenarios/expr.py: _sign, and Python's min, max)
 _HELPERS = {
-    "rdsc_sign": "static double rdsc_sign(double v) { return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }",
+    "rdsc_sign": "static double rdsc_sign(double v) "
+    "{ return v > 0.0 ? 1.0 : (v < 0.0 ? -1.0 : 0.0); }",
     "rdsc_min": "static double rdsc_min(double a, double b) { return b < a ? b : a; }",
     "rdsc_max": "static double rdsc_max(double a, double b) { return b > a ? b : a; }",
 }

@@ -118,7 +118,9 @@ def model_description_xml(info: FmuInfo, variables: list[Variable]) -> str:
         for v in chosen:
             attrs = {"index": str(index[v.name])}
             if with_deps:
-                attrs["dependencies"] = " ".join(str(d) for d in sorted(index[d] for d in v.depends))
+                attrs["dependencies"] = " ".join(
+                    str(d) for d in sorted(index[d] for d in v.depends)
+                )
             ET.SubElement(el, "Unknown", attrs)
 
     unknowns("Outputs", [v for v in variables if v.causality == "output"])
