@@ -18,17 +18,14 @@ def _vr(md) -> dict[str, int]:
     return {v.name: v.valueReference for v in md.modelVariables}
 
 
-def cvode_closed_loop(path, T: float, dt: float, rtol: float, names: list[str]):
-    """``(t, values)``: FMPy's CVode (BDF) on the closed-loop FMU; ``values[name]`` on the grid.
-
-    FMPy's CVodeSolver directly (simulate_fmu caps CVode at 500 steps per output interval,
-    too few for Example 1's first milliseconds)."""
+def open_model(path, name: str):
+    """A model-exchange FMU instantiated, initialised and in continuous-time mode."""
     md = read_model_description(path)
     fmu = FMU2Model(
         guid=md.guid,
         unzipDirectory=extract(path),
         modelIdentifier=md.modelExchange.modelIdentifier,
-        instanceName="closed_loop",
+        instanceName=name,
     )
     fmu.instantiate()
     fmu.setupExperiment(startTime=0.0)
@@ -36,6 +33,15 @@ def cvode_closed_loop(path, T: float, dt: float, rtol: float, names: list[str]):
     fmu.exitInitializationMode()
     fmu.newDiscreteStates()
     fmu.enterContinuousTimeMode()
+    return md, fmu
+
+
+def cvode_closed_loop(path, T: float, dt: float, rtol: float, names: list[str]):
+    """``(t, values)``: FMPy's CVode (BDF) on the closed-loop FMU; ``values[name]`` on the grid.
+
+    FMPy's CVodeSolver directly (simulate_fmu caps CVode at 500 steps per output interval,
+    too few for Example 1's first milliseconds)."""
+    md, fmu = open_model(path, "closed_loop")
     nx = md.numberOfContinuousStates
     solver = CVodeSolver(
         set_time=fmu.setTime,
@@ -145,19 +151,7 @@ __all__ = ["cosimulate", "cvode_closed_loop", "me_derivatives", "open_slave"]
 
 def me_derivatives(path, points):
     """The closed-loop FMU's state derivatives at each ``(t, X)`` of ``points``."""
-    md = read_model_description(path)
-    fmu = FMU2Model(
-        guid=md.guid,
-        unzipDirectory=extract(path),
-        modelIdentifier=md.modelExchange.modelIdentifier,
-        instanceName="rhs",
-    )
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    fmu.newDiscreteStates()
-    fmu.enterContinuousTimeMode()
+    md, fmu = open_model(path, "rhs")
     nx = md.numberOfContinuousStates
     x0 = np.zeros(nx)
     fmu.getContinuousStates(np.ctypeslib.as_ctypes(x0), nx)
