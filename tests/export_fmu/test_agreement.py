@@ -68,11 +68,12 @@ def test_closed_loop_fmu_matches_simulate(name, tmp_path):
 
 @pytest.mark.slow
 def test_closed_loop_fmu_matches_simulate_example1(tmp_path):
-    """Example 1's first second is very fast (|u_1| ~ 500 inside sin(t + u_1^2)): rtol 1e-10
-    is not tight enough for 1e-6 on either side, so both run at 1e-12; the reference on the
-    compiled backend (the SciPy path needs minutes), CVode in about two minutes."""
-    err = closed_loop_error("example1", tmp_path, backend="compiled", rtol=1e-12, cvode_rtol=1e-12)
-    assert err < 2e-6, err
+    """Example 1's first second is very fast (|u_1| ~ 500 inside sin(t + u_1^2)): at rtol
+    1e-10 the reference itself is 9e-6 off its rtol 1e-12 run, so the reference runs at 1e-12
+    (compiled backend: the SciPy path needs minutes) and CVode at 1e-13 (about 2-4 minutes);
+    measured 6.2e-7."""
+    err = closed_loop_error("example1", tmp_path, backend="compiled", rtol=1e-12, cvode_rtol=1e-13)
+    assert err < 1e-6, err
 
 
 @pytest.mark.parametrize("name", ["example2", USER])
