@@ -9,6 +9,7 @@ Public API::
 
 from .control import DominationGains, ProposedGains
 from .design import DesignReport, check
+from .export_fmu import export_fmu
 from .falsify import FalsifyResult, falsify
 from .front import simulate
 from .robust_tune import tune
@@ -34,6 +35,7 @@ __all__ = [
     "__version__",
     "check",
     "choose_domination_L",
+    "export_fmu",
     "falsify",
     "list_scenarios",
     "load_scenario",
