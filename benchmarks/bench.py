@@ -341,6 +341,38 @@ def compile_row() -> dict:
     }
 
 
+_NEW_PLANT = """
+import sys, time
+from resilient_dsc import load_scenario, simulate, simulate_batch
+sc = load_scenario(sys.argv[1])
+t0 = time.perf_counter()
+r = simulate(sc, backend="compiled", rtol=1e-6, atol=1e-9)
+t1 = time.perf_counter()
+b = simulate_batch(sc, [{"x0_scale": s} for s in (0.5, 1.0, 1.5)], rtol=1e-6, atol=1e-9)
+t2 = time.perf_counter()
+assert r.status == "ok" and all(x["status"] == "ok" for x in b), (r.message, b)
+print(t1 - t0, t2 - t1)
+"""
+
+
+def new_plant_row() -> dict:
+    """First compiled ``simulate`` and first ``simulate_batch`` of a plant the engine has not
+    seen (``benchmarks/data/user3x3.toml``: three third-order subsystems), in a new process,
+    engine cached (the rows before compiled it)."""
+    path = Path(__file__).with_name("data") / "user3x3.toml"
+    out = subprocess.run(
+        [sys.executable, "-c", _NEW_PLANT, str(path)], capture_output=True, text=True, check=True
+    )
+    first, batch = (float(v) for v in out.stdout.split())
+    return {
+        "what": "first compiled `simulate` (+ first `simulate_batch`) of a new plant "
+        "(benchmarks/data/user3x3.toml, 27 states), new process, engine cached",
+        "kind": "new_plant",
+        "simulate_s": first,
+        "batch_s": batch,
+    }
+
+
 def measure(quick: bool = False, progress=print) -> list[dict]:
     repeats = 3 if quick else 7
     rows = []
@@ -374,6 +406,8 @@ def measure(quick: bool = False, progress=print) -> list[dict]:
     )
     progress("bench: cold CLI run ...")
     rows.append(cli_row(2 if quick else 3))
+    progress("bench: first run of a new plant (new process) ...")
+    rows.append(new_plant_row())
     if not quick:
         progress("bench: compile cold vs cached (separate processes) ...")
         rows.append(compile_row())
@@ -410,14 +444,14 @@ def table(rows: list[dict]) -> str:
                     f"| {w} [{key}: {s['backend']} {s['method']}] | {base} | {_ms(s['whole_s'])}"
                     f", {s['nfev']:,} RHS calls | {_ms(s['kernel_s'])} (whole/kernel "
                     f"{s['overhead_ratio']:.2f}) | {s['error']:.2g} ({acc}) | **{s['ratio']:.0f}x**"
-                    f" ({lo:.0f}x..{hi:.0f}x) | >= 100x at equal accuracy |"
+                    f" ({lo:.0f}x..{hi:.0f}x) | >= 150x at equal accuracy |"
                 )
         elif kind == "batch":
             s = r["runs_per_s"]
             lines.append(
                 f"| {w} | - | **{s['median']:.0f} runs/s** (min {s['min']:.0f}, max "
                 f"{s['max']:.0f}), {r['threads']} threads | - | same settings as the Example 2 row "
-                f"| - | >= 1000 runs/s |"
+                f"| - | >= 600 runs/s |"
             )
         elif kind == "sweep":
             share = r["share_of_batch"]
@@ -428,7 +462,7 @@ def table(rows: list[dict]) -> str:
                 ">= 80% of the batch rate |"
             )
         elif kind == "process":
-            target = "< 60 s, peak RSS < 2 GiB" if "ring" in w else "< 60 s, true outcome"
+            target = "<= 45 s, peak RSS <= 1 GiB" if "ring" in w else "< 60 s, true outcome"
             if "note" in r:
                 lines.append(f"| {w} | - | **{r['note']}** | - | - | - | {target} |")
                 continue
@@ -446,6 +480,11 @@ def table(rows: list[dict]) -> str:
             lines.append(
                 f"| {w} | - | cold cache {r['cold_cache_s']:.3g} s, cached "
                 f"{r['warm_cache_s']:.3g} s | - | - | - | - |"
+            )
+        elif kind == "new_plant":
+            lines.append(
+                f"| {w} | 48 s (+15 s batch) before | **{r['simulate_s']:.2f} s** (+ "
+                f"{r['batch_s']:.2f} s batch) | - | - | - | <= 5 s |"
             )
         elif kind == "note":
             lines.append(f"| {w} | - | {r['note']} | - | - | - | - |")
