@@ -294,8 +294,12 @@ def test_evaluator_matches_the_reference_interpreter(text, x11, x12, x21, u1):
     t = 0.3
     cp.module._psi_call(t, x, u, out, cp.psi.it, cp.psi.ft, cp.psi.meta)
     env = {"x1_1": x11, "x1_2": x12, "x2_1": x21, "x2_2": 0.0, "u1": u1, "t": t}
-    want = evaluate(sc.plant.subsystems[0].psi[1], env)
     got = out[1]
+    try:
+        want = evaluate(sc.plant.subsystems[0].psi[1], env)
+    except (ValueError, OverflowError):  # Python raises where IEEE arithmetic gives inf/NaN
+        assert not math.isfinite(got), text
+        return
     if math.isnan(want):
         assert math.isnan(got)
     else:
