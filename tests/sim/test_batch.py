@@ -125,3 +125,15 @@ def test_batch_run_takes_the_steps_of_simulate():
     assert run["stats"]["nfev"] == alone.stats["nfev"]
     named = simulate_batch("example2", [{}], method="DOP853", **kw)[0]
     assert named["stats"]["choice"] == "as given" and named["stats"]["nfev"] != run["stats"]["nfev"]
+
+
+def test_warm_engine_runs_its_jobs_and_refuses_unknown_ones():
+    from resilient_dsc.warm import WARM_JOBS, warm_engine
+
+    said = []
+    out = warm_engine(["batch"], processes=1, progress=said.append)
+    assert list(out) == ["batch"] and out["batch"] > 0
+    assert said == [f"engine: batch ready in {out['batch']:.1f} s"]
+    with pytest.raises(ValueError, match="unknown warm-up job"):
+        warm_engine(["nope"])
+    assert {"explicit", "batch", "sampled", "stiff", "parallel"} <= set(WARM_JOBS)

@@ -1,0 +1,95 @@
+"""Compile the engine's entry points ahead of use, each once, on several cores.
+
+The compiled engine is one module for every plant (:mod:`resilient_dsc.sim._fast.modules`); each entry point
+compiles on its first call on a machine and is cached on disk. :func:`warm_engine` makes
+those first calls on a tiny run each, spread over processes, so a test run, a cluster image
+or a new laptop pays the compile once, in parallel, before the real work. Already cached
+entry points load in about a second.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+
+def _explicit() -> None:
+    """One run, a run in pieces (progress) and the single-call entry point (RK45)."""
+    from .front import simulate
+
+    simulate("example2", backend="compiled", method="RK45", horizon=0.05)
+    simulate("example2", backend="compiled", method="RK45", horizon=0.05, progress=lambda *a: 0)
+
+
+def _batch() -> None:
+    from .sim.batch import simulate_batch
+
+    simulate_batch("example2", [{}], method="RK45", horizon=0.05)
+
+
+def _sampled() -> None:
+    from .front import simulate
+
+    simulate("example2", backend="compiled", method="RK45", horizon=0.05, sample_period=0.01)
+
+
+def _stiff() -> None:
+    from .front import simulate
+    from .sim.batch import simulate_batch
+
+    simulate("example2", backend="compiled", method="ROS34PW2", horizon=0.05)
+    simulate(
+        "example2", backend="compiled", method="ROS34PW2", horizon=0.05, progress=lambda *a: 0
+    )
+    simulate_batch("example2", [{}], method="ROS34PW2", horizon=0.05)
+
+
+def _parallel() -> None:
+    """The parallel twins (loops of at least ``PARALLEL_MIN_STATES`` states)."""
+    from .front import simulate
+
+    simulate("ring:1000", backend="compiled", method="RK45", horizon=0.01, rtol=1e-3)
+
+
+#: name -> job that compiles a group of entry points (largest first)
+WARM_JOBS: dict[str, Callable[[], None]] = {
+    "explicit": _explicit,
+    "parallel": _parallel,
+    "stiff": _stiff,
+    "sampled": _sampled,
+    "batch": _batch,
+}
+
+
+def _timed(name: str) -> tuple[str, float]:
+    t0 = time.perf_counter()
+    WARM_JOBS[name]()
+    return name, time.perf_counter() - t0
+
+
+def warm_engine(
+    jobs: list[str] | None = None,
+    processes: int = 2,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, float]:
+    """Compile (or load) the engine's entry points: ``jobs`` (default: all of
+    :data:`WARM_JOBS`) on ``processes`` processes; returns seconds per job."""
+    names = list(WARM_JOBS) if jobs is None else list(jobs)
+    unknown = sorted(set(names) - set(WARM_JOBS))
+    if unknown:
+        raise ValueError(f"unknown warm-up job(s) {unknown}; known: {', '.join(WARM_JOBS)}")
+    out: dict[str, float] = {}
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process with Numba threads
+    with ProcessPoolExecutor(max_workers=max(1, processes), mp_context=ctx) as pool:
+        futures = [pool.submit(_timed, n) for n in names]
+        for f in as_completed(futures):
+            name, seconds = f.result()
+            out[name] = seconds
+            if progress is not None:
+                progress(f"engine: {name} ready in {seconds:.1f} s")
+    return out
+
+
+__all__ = ["WARM_JOBS", "warm_engine"]
