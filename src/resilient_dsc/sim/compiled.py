@@ -51,6 +51,9 @@ STATUS_CODES: dict[int, tuple[str, str | None]] = {
     3: ("failed", "Required step size is less than spacing between numbers."),
     4: ("failed", None),
     5: ("nonfinite", None),
+    6: ("failed", "repeated error test failures (LSODA)"),
+    7: ("failed", "repeated corrector convergence failures (LSODA)"),
+    8: ("failed", "too much accuracy requested for the machine precision (LSODA)"),
 }
 
 
@@ -93,7 +96,7 @@ def require_method(method: str) -> None:
     if method not in COMPILED_METHODS:
         raise InputError(
             f"method: the compiled backend runs {', '.join(COMPILED_METHODS)} (explicit "
-            f"Runge-Kutta pairs, Rosenbrock-W), got {method!r}; use backend='reference' for "
+            f"Runge-Kutta pairs, Rosenbrock-W, LSODA), got {method!r}; use backend='reference' for "
             f"{method}"
         )
 

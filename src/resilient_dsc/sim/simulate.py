@@ -238,7 +238,7 @@ STIFF_STEPS, STIFF_MAX_STATES = 2000, 64
 #: RK45's stability interval on the negative real axis (|h lambda| <= ~3.3)
 RK45_STABILITY = 3.3
 #: methods the compiled backend runs (kept here so the choice needs no Numba import)
-_COMPILED = ("RK23", "RK45", "DOP853", *COMPILED_ONLY_METHODS)
+_COMPILED = ("RK23", "RK45", "DOP853", "LSODA", *COMPILED_ONLY_METHODS)
 
 
 @dataclass(frozen=True)

@@ -87,6 +87,8 @@ def module_source(plant_src: str) -> str:
     driver += "\n\n" + Path(__file__).with_name("sampled_src.py").read_text()
     # the stiff Rosenbrock-W integrator (same names; compiled only when called)
     driver += "\n\n" + Path(__file__).with_name("rosenbrock_src.py").read_text()
+    # the multistep LSODA integrator (same names; compiled only when called)
+    driver += "\n\n" + Path(__file__).with_name("multistep_src.py").read_text()
     header = _HEADER.format(numba=numba.__version__, laws=laws_hash)
     return header + plant_src + "\n\n" + driver
 

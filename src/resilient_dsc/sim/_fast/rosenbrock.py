@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from ...errors import InputError
+from .multistep import ENTRIES as MULTISTEP_ENTRIES
+from .multistep import MULTISTEP_METHODS
 
 #: methods of ``rosenbrock_src`` (the compiled backend's stiff integrators)
 ROSENBROCK_METHODS = ("ROS34PW2",)
@@ -76,7 +78,7 @@ _ENTRIES = {
 
 def check_dense_size(method: str, n_states: int) -> None:
     """Refuse a Rosenbrock run of more than :data:`MAX_DENSE_STATES` states (dense LU)."""
-    if method in ROSENBROCK_METHODS and n_states > MAX_DENSE_STATES:
+    if method in (*ROSENBROCK_METHODS, *MULTISTEP_METHODS) and n_states > MAX_DENSE_STATES:
         raise InputError(
             f"method: {method} factors a dense {n_states} x {n_states} matrix per step; it "
             f"runs up to {MAX_DENSE_STATES} states: use RK45 or DOP853 for this loop"
@@ -92,6 +94,8 @@ def driver_entry(module, method: str, name: str, parallel: bool = False):
     ``parallel``: its twin whose loops over subsystems run on every core (explicit pairs)."""
     if method in ROSENBROCK_METHODS:
         name = _ENTRIES[name]
+    elif method in MULTISTEP_METHODS:
+        name = MULTISTEP_ENTRIES[name]
     elif parallel and name in _PARALLEL:
         name += "_par"
     return getattr(module, name)

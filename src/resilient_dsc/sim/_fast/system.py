@@ -18,13 +18,15 @@ from scipy.integrate import DOP853, RK23, RK45
 from ...control import DominationGains, Gains, ProposedGains
 from ...model.plant import Plant
 from .codegen import PlantTables
+from .multistep import MULTISTEP_METHODS, multistep_tableau
 from .rosenbrock import ROSENBROCK_METHODS, rosenbrock_tableau
 
 KIND_DSC, KIND_DOMINATION = 0, 1
 
 #: methods the compiled driver runs (SciPy's explicit pairs; tableaux read from SciPy) and
-#: the stiff Rosenbrock-W method of rosenbrock_src (coefficients in .rosenbrock)
-COMPILED_METHODS = ("RK23", "RK45", "DOP853", *ROSENBROCK_METHODS)
+#: the stiff Rosenbrock-W method of rosenbrock_src (coefficients in .rosenbrock) and the
+#: Adams/BDF method LSODA of multistep_src
+COMPILED_METHODS = ("RK23", "RK45", "DOP853", *ROSENBROCK_METHODS, *MULTISTEP_METHODS)
 
 
 def gain_vector(g: Gains) -> list[float]:
@@ -120,6 +122,8 @@ def tableau(method: str) -> tuple:
         )
     if method in ROSENBROCK_METHODS:  # stiff integrator: its own tuple (see .rosenbrock)
         return rosenbrock_tableau(method)
+    if method in MULTISTEP_METHODS:  # Adams/BDF: its own tuple (see .multistep)
+        return multistep_tableau(method)
     m = {"RK23": RK23, "RK45": RK45}[method]
     return (
         False,

@@ -1,0 +1,885 @@
+# ruff: noqa: F821
+"""Multistep integrator of the compiled path: LSODA, Adams/BDF with switching (source text).
+
+Like ``rosenbrock_src.py`` this file is *never imported*: :mod:`.modules` appends its text to
+the generated module after the driver and the Rosenbrock method, so it uses their
+``_rhs_call``, ``_first_bad``, ``_sample``, ``_save_carry``, ``new_record``,
+``initial_state``, ``finish_metrics``, ``_window_rows``, ``_lu_factor``/``_lu_solve``, the
+status codes ``ST_*`` and the carry slots ``C_*``.
+
+Method: a port of ODEPACK's LSODA (Hindmarsh 1983; Petzold, SIAM J. Sci. Stat. Comput. 4
+(1983) 136-148) as SciPy runs it behind ``solve_ivp(method="LSODA")`` (its C translation
+``scipy/integrate/src/lsoda.c``): scalar tolerances, ``jt = 2`` (full finite-difference
+Jacobian, ``n`` calls, reused over steps), ``itask = 5`` (one step at a time, never past the
+horizon), no ``hmin``, ``hmax = max_step``. The state is the Nordsieck array ``yh`` of
+``h^j y^(j) / j!``; the nonstiff method is the variable-order Adams family (orders 1..12,
+predictor-corrector with functional iteration), the stiff one BDF (orders 1..5, chord Newton
+iteration with the dense LU of ``I - h el0 J``). Every 20 steps the step size each method
+could have taken is estimated (the Lipschitz estimate of the Adams corrector against its
+stability region, the Jacobian norm for BDF) and the method switched when the other one's
+step is at least ``ratio = 5`` times larger (BDF -> Adams: not smaller). The error norm is
+LSODA's weighted max norm with ``ewt = rtol |y| + atol`` refreshed before every step.
+
+Contracts of the engine: the grid is sampled with the Nordsieck interpolant (``intdy``,
+k = 0) on the grid points of each step; the checks follow the reference path's order
+(budget, sampling, divergence after every step); a non-finite derivative anywhere (stages,
+Jacobian columns) ends the run as ``nonfinite`` at once, as the reference path's wrapper of
+SciPy's LSODA does; LSODA's own failures are ``ST_ERRTEST`` (repeated error-test failures),
+``ST_CONVERGENCE`` (repeated corrector failures) and ``ST_TOO_ACCURATE`` (tolerances below
+machine precision); a step that no longer moves ``t`` is ``ST_SMALL_STEP``.
+
+Carry (``new_carry_lsoda``): the driver's ``C`` with LSODA's scalars in slots ``L_*`` and
+``F = [yh (13 n), P = I - h el0 J (n n, LU), pivots (n), ewt (n), savf (n), acor (n),
+elco (12 x 13), tesco (12 x 3), el (13), cm1 (12), cm2 (5)]``, so a run split at stop times
+(progress) takes exactly the steps of one call.
+"""
+
+ST_ERRTEST, ST_CONVERGENCE, ST_TOO_ACCURATE = 6, 7, 8
+UROUND = 2.220446049250313e-16
+MS_CCMAX, MS_MAXCOR, MS_MSBP, MS_MXNCF, MS_RATIO = 0.3, 3, 20, 10, 5.0
+(
+    L_CONIT,
+    L_CRATE,
+    L_HOLD,
+    L_RMAX,
+    L_EL0,
+    L_H,
+    L_HMXI,
+    L_HU,
+    L_RC,
+    L_TN,
+    L_TSW,
+    L_PDEST,
+    L_PDLAST,
+    L_PDNORM,
+    L_IALTH,
+    L_IPUP,
+    L_LMAX,
+    L_NSLP,
+    L_JSTART,
+    L_L,
+    L_METH,
+    L_MITER,
+    L_MAXORD,
+    L_NQ,
+    L_NST,
+    L_NJE,
+    L_NQU,
+    L_ICOUNT,
+    L_IRFLAG,
+    L_MUSED,
+    L_TREP,
+    L_NSWITCH,
+) = range(12, 44)
+LSODA_CARRY_SIZE = 44
+MS_COLS = 13
+
+
+@_jit
+def _ms_layout(n):
+    """Offsets of the pieces of ``F`` (see the module docstring) and its length."""
+    o_yh = 0
+    o_p = o_yh + MS_COLS * n
+    o_piv = o_p + n * n
+    o_ewt = o_piv + n
+    o_savf = o_ewt + n
+    o_acor = o_savf + n
+    o_elco = o_acor + n
+    o_tesco = o_elco + 12 * 13
+    o_el = o_tesco + 12 * 3
+    o_cm1 = o_el + 13
+    o_cm2 = o_cm1 + 12
+    return o_yh, o_p, o_piv, o_ewt, o_savf, o_acor, o_elco, o_tesco, o_el, o_cm1, o_cm2 + 5
+
+
+@_jit
+def new_carry_lsoda(X0):
+    """Carry ``(C, Y, F)`` of an LSODA run from the full closed-loop state ``X0``."""
+    n = X0.size
+    C = np.zeros(LSODA_CARRY_SIZE)
+    C[C_FIDX] = -1.0
+    C[C_FTIME] = math.nan
+    C[C_FVAL] = math.nan
+    return C, X0.copy(), np.zeros(_ms_layout(n)[10])
+
+
+@_jit
+def _ms_vmnorm(v, w):
+    """LSODA's weighted max norm ``max_i |v_i| w_i`` (``w``: inverse error weights)."""
+    vm = 0.0
+    for i in range(v.size):
+        a = abs(v[i]) * w[i]
+        if a > vm:
+            vm = a
+    return vm
+
+
+@_jit
+def _ms_cfode(meth, elco, tesco):
+    """Coefficients ``el`` (``elco[nq - 1]``) and test constants (``tesco[nq - 1]``) of the
+    Adams (``meth = 1``, orders 1..12) or BDF (``meth = 2``, orders 1..5) family in the
+    Nordsieck form (ODEPACK's ``cfode``)."""
+    pc = np.zeros(13)
+    if meth == 1:
+        elco[0, 0] = 1.0
+        elco[0, 1] = 1.0
+        tesco[0, 0] = 0.0
+        tesco[0, 1] = 2.0
+        tesco[1, 0] = 1.0
+        tesco[11, 2] = 0.0
+        pc[0] = 1.0
+        rqfac = 1.0
+        for nq in range(1, 12):
+            rq1fac = rqfac
+            rqfac = rqfac / (nq + 1)
+            pc[nq] = 0.0
+            for ib in range(nq):
+                pc[nq - ib] = pc[nq - ib - 1] + nq * pc[nq - ib]
+            pc[0] = nq * pc[0]
+            pint = pc[0]
+            xpin = pc[0] * 0.5
+            tsign = 1.0
+            for i in range(1, nq + 1):
+                tsign = -tsign
+                pint = pint + tsign * pc[i] / (i + 1)
+                xpin = xpin + tsign * pc[i] / (i + 2)
+            elco[nq, 0] = pint * rq1fac
+            elco[nq, 1] = 1.0
+            for i in range(1, nq + 1):
+                elco[nq, i + 1] = rq1fac * pc[i] / (i + 1)
+            agamq = rqfac * xpin
+            ragq = 1.0 / agamq
+            tesco[nq, 1] = ragq
+            if nq < 11:
+                tesco[nq + 1, 0] = ragq * rqfac / (nq + 2)
+            tesco[nq - 1, 2] = ragq
+        return
+    pc[0] = 1.0
+    rq1fac = 1.0
+    for nq in range(5):
+        pc[nq + 1] = 0.0
+        for ib in range(nq + 1):
+            pc[nq - ib + 1] = pc[nq - ib] + (nq + 1) * pc[nq - ib + 1]
+        pc[0] = (nq + 1) * pc[0]
+        for i in range(nq + 2):
+            elco[nq, i] = pc[i] / pc[1]
+        elco[nq, 1] = 1.0
+        tesco[nq, 0] = rq1fac
+        tesco[nq, 1] = (nq + 2) / elco[nq, 0]
+        tesco[nq, 2] = (nq + 3) / elco[nq, 0]
+        rq1fac = rq1fac / (nq + 1)
+
+
+@_jit
+def _ms_reset(C, elco, el):
+    """``el`` of the current order and the constants that follow it (``stoda`` label 150)."""
+    nq = int(C[L_NQ])
+    for i in range(int(C[L_L])):
+        el[i] = elco[nq - 1, i]
+    C[L_RC] = C[L_RC] * el[0] / C[L_EL0]
+    C[L_EL0] = el[0]
+    C[L_CONIT] = 0.5 / (nq + 2)
+
+
+@_jit
+def _ms_rescale(C, rh, yh, sm1):
+    """New step ``h rh`` (bounded by ``rmax``, ``hmax`` and, for Adams, the stability
+    region): rescale the Nordsieck columns (``stoda`` labels 175-180)."""
+    h = C[L_H]
+    rh = min(rh, C[L_RMAX])
+    rh = rh / max(1.0, abs(h) * C[L_HMXI] * rh)
+    nq = int(C[L_NQ])
+    if C[L_METH] != 2.0:
+        C[L_IRFLAG] = 0.0
+        pdh = max(abs(h) * C[L_PDLAST], 0.000001)
+        if rh * pdh * 1.00001 >= sm1[nq - 1]:
+            rh = sm1[nq - 1] / pdh
+            C[L_IRFLAG] = 1.0
+    r = 1.0
+    n = yh.shape[1]
+    for j in range(1, int(C[L_L])):
+        r = r * rh
+        for i in range(n):
+            yh[j, i] = yh[j, i] * r
+    C[L_H] = h * rh
+    C[L_RC] = C[L_RC] * rh
+    C[L_IALTH] = C[L_L]
+
+
+@_jit
+def _ms_predict(C, yh):
+    """Advance ``tn`` by ``h`` and predict: ``yh`` times the Pascal triangle matrix."""
+    if abs(C[L_RC] - 1.0) > MS_CCMAX:
+        C[L_IPUP] = C[L_MITER]
+    if C[L_NST] >= C[L_NSLP] + MS_MSBP:
+        C[L_IPUP] = C[L_MITER]
+    C[L_TN] = C[L_TN] + C[L_H]
+    nq = int(C[L_NQ])
+    n = yh.shape[1]
+    for j in range(nq - 1, -1, -1):
+        for k in range(j, nq):
+            for i in range(n):
+                yh[k, i] = yh[k, i] + yh[k + 1, i]
+
+
+@_jit
+def _ms_retract(C, yh, told):
+    """Undo :func:`_ms_predict` after a failed attempt (``stoda`` labels 430-445, 500-515)."""
+    C[L_TN] = told
+    nq = int(C[L_NQ])
+    n = yh.shape[1]
+    for j in range(nq - 1, -1, -1):
+        for k in range(j, nq):
+            for i in range(n):
+                yh[k, i] = yh[k, i] - yh[k + 1, i]
+
+
+@_jit
+def _ms_interp(t, C, yh, out):
+    """The Nordsieck interpolant at ``t`` (``intdy`` with k = 0)."""
+    nq = int(C[L_NQ])
+    s = (t - C[L_TN]) / C[L_H]
+    n = yh.shape[1]
+    for i in range(n):
+        out[i] = yh[nq, i]
+    for jb in range(1, nq + 1):
+        for i in range(n):
+            out[i] = yh[nq - jb, i] + s * out[i]
+
+
+@_jit
+def _ms_prja(C, y, ewt, ftem, savf, P, piv, S, u, phi, bad):
+    """``P = I - h el0 J`` with ``J`` by forward differences at the predicted ``y`` (``n``
+    calls, LSODA's increments), its norm into ``C[L_PDNORM]`` and its LU; returns ``(RHS
+    calls, singular)``. A non-finite column ends with ``bad = [index, time, value]``."""
+    n = y.size
+    C[L_NJE] += 1.0
+    tn = C[L_TN]
+    hl0 = C[L_H] * C[L_EL0]
+    fac = _ms_vmnorm(savf, ewt)
+    r0 = 1000.0 * abs(C[L_H]) * UROUND * n * fac
+    if r0 == 0.0:
+        r0 = 1.0
+    srur = math.sqrt(UROUND)
+    for j in range(n):
+        yj = y[j]
+        r = max(srur * abs(yj), r0 / ewt[j])
+        y[j] = y[j] + r
+        fac = -hl0 / r
+        _rhs_call(tn, y, ftem, S, u, phi)
+        k = _first_bad(ftem)
+        if k >= 0:
+            bad[0], bad[1], bad[2] = k, tn, ftem[k]
+            return j + 1, False
+        for i in range(n):
+            P[i, j] = (ftem[i] - savf[i]) * fac
+        y[j] = yj
+    an = 0.0  # fnorm: the matrix norm consistent with the weighted max norm
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += abs(P[i, j]) / ewt[j]
+        an = max(an, acc * ewt[i])
+    C[L_PDNORM] = an / abs(hl0)
+    for i in range(n):
+        P[i, i] += 1.0
+    return n, not _lu_factor(P, piv)
+
+
+@_jit
+def _ms_stoda(C, yh, y, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1, S, u, phi, bad):
+    """One step of LSODA (ODEPACK's ``stoda`` as SciPy's C translation structures it).
+
+    Returns ``(kflag, RHS calls, rejected attempts)``: kflag 0 success, -1 repeated error
+    test failures, -2 repeated corrector failures, -9 a non-finite derivative (``bad``).
+    """
+    n = y.size
+    mxords = 5
+    mxordn = 12
+    calls = 0
+    rejected = 0
+    kflag = 0
+    told = C[L_TN]
+    ncf = 0
+    jcur = 0
+    rh = 0.0
+    dsm = 0.0
+    pdh = 0.0
+    jstart = int(C[L_JSTART])
+    if jstart == 0:
+        C[L_LMAX] = C[L_MAXORD] + 1.0
+        C[L_NQ] = 1.0
+        C[L_L] = 2.0
+        C[L_IALTH] = 2.0
+        C[L_RMAX] = 10000.0
+        C[L_RC] = 0.0
+        C[L_EL0] = 1.0
+        C[L_CRATE] = 0.7
+        C[L_HOLD] = C[L_H]
+        C[L_NSLP] = 0.0
+        C[L_IPUP] = C[L_MITER]
+        C[L_ICOUNT] = 20.0
+        C[L_IRFLAG] = 0.0
+        C[L_PDEST] = 0.0
+        C[L_PDLAST] = 0.0
+        _ms_cfode(2, elco, tesco)
+        for i in range(5):
+            cm2[i] = tesco[i, 1] * elco[i, i + 1]
+        _ms_cfode(1, elco, tesco)
+        for i in range(12):
+            cm1[i] = tesco[i, 1] * elco[i, i + 1]
+        _ms_reset(C, elco, el)
+    elif jstart == -1:
+        C[L_IPUP] = C[L_MITER]
+        C[L_LMAX] = C[L_MAXORD] + 1.0
+        if C[L_IALTH] == 1.0:
+            C[L_IALTH] = 2.0
+        if C[L_METH] != C[L_MUSED]:
+            _ms_cfode(int(C[L_METH]), elco, tesco)
+            C[L_IALTH] = C[L_L]
+            _ms_reset(C, elco, el)
+        if C[L_H] != C[L_HOLD]:
+            rh = C[L_H] / C[L_HOLD]
+            C[L_H] = C[L_HOLD]
+            _ms_rescale(C, rh, yh, sm1)
+    elif jstart == -2:
+        if C[L_H] != C[L_HOLD]:
+            rh = C[L_H] / C[L_HOLD]
+            C[L_H] = C[L_HOLD]
+            _ms_rescale(C, rh, yh, sm1)
+    _ms_predict(C, yh)
+    pnorm = _ms_vmnorm(yh[0], ewt)
+    reset_rmax = False
+    while True:
+        # ---- corrector (labels 220-410): 0 converged, 1 retry with a new J, 2 failed
+        miter = int(C[L_MITER])
+        meth = int(C[L_METH])
+        nq = int(C[L_NQ])
+        h = C[L_H]
+        tn = C[L_TN]
+        m = 0
+        rate = 0.0
+        dl = 0.0
+        delp = 0.0
+        for i in range(n):
+            y[i] = yh[0, i]
+        _rhs_call(tn, y, savf, S, u, phi)
+        calls += 1
+        k = _first_bad(savf)
+        if k >= 0:
+            bad[0], bad[1], bad[2] = k, tn, savf[k]
+            return -9, calls, rejected
+        cstat = 0
+        if C[L_IPUP] > 0.0:
+            c2, singular = _ms_prja(C, y, ewt, acor, savf, P, piv, S, u, phi, bad)
+            calls += c2
+            if bad[0] >= 0:
+                return -9, calls, rejected
+            jcur = 1
+            C[L_IPUP] = 0.0
+            C[L_RC] = 1.0
+            C[L_NSLP] = C[L_NST]
+            C[L_CRATE] = 0.7
+            if singular:
+                cstat = 2
+        if cstat == 0:
+            for i in range(n):
+                acor[i] = 0.0
+            el0 = el[0]
+            tq2 = tesco[nq - 1, 1]
+            while True:
+                if miter == 0:
+                    for i in range(n):
+                        savf[i] = h * savf[i] - yh[1, i]
+                        y[i] = savf[i] - acor[i]
+                    dl = _ms_vmnorm(y, ewt)
+                    for i in range(n):
+                        y[i] = yh[0, i] + el0 * savf[i]
+                        acor[i] = savf[i]
+                else:
+                    for i in range(n):
+                        y[i] = h * savf[i] - (yh[1, i] + acor[i])
+                    _lu_solve(P, piv, y)
+                    dl = _ms_vmnorm(y, ewt)
+                    for i in range(n):
+                        acor[i] = acor[i] + y[i]
+                        y[i] = yh[0, i] + el0 * acor[i]
+                if dl <= 100.0 * pnorm * UROUND:
+                    break
+                if m != 0 or meth != 1:
+                    if m != 0:
+                        rm = 1024.0
+                        if dl <= 1024.0 * delp:
+                            rm = dl / delp
+                        rate = max(rate, rm)
+                        C[L_CRATE] = max(0.2 * C[L_CRATE], rm)
+                    dcon = dl * min(1.0, 1.5 * C[L_CRATE]) / (tq2 * C[L_CONIT])
+                    if dcon <= 1.0:
+                        C[L_PDEST] = max(C[L_PDEST], rate / abs(h * el0))
+                        if C[L_PDEST] != 0.0:
+                            C[L_PDLAST] = C[L_PDEST]
+                        break
+                m += 1
+                if m == MS_MAXCOR or (m >= 2 and dl > 2.0 * delp):
+                    if miter != 0 and jcur != 1:
+                        cstat = 1
+                    else:
+                        cstat = 2
+                    break
+                delp = dl
+                _rhs_call(tn, y, savf, S, u, phi)
+                calls += 1
+                k = _first_bad(savf)
+                if k >= 0:
+                    bad[0], bad[1], bad[2] = k, tn, savf[k]
+                    return -9, calls, rejected
+        if cstat == 1:  # retry at the same point with a fresh Jacobian
+            C[L_IPUP] = C[L_MITER]
+            continue
+        if cstat == 2:  # corrector failure (label 430): shrink h by 4 and predict again
+            rejected += 1
+            ncf += 1
+            C[L_RMAX] = 2.0
+            _ms_retract(C, yh, told)
+            if ncf == MS_MXNCF:
+                kflag = -2
+                break
+            C[L_IPUP] = C[L_MITER]
+            _ms_rescale(C, 0.25, yh, sm1)
+            _ms_predict(C, yh)
+            pnorm = _ms_vmnorm(yh[0], ewt)
+            continue
+        jcur = 0
+        # ---- local error test (label 450)
+        if m == 0:
+            dsm = dl / tesco[nq - 1, 1]
+        else:
+            dsm = _ms_vmnorm(acor, ewt) / tesco[nq - 1, 1]
+        rhup = 0.0
+        if dsm > 1.0:  # error test failed (label 500)
+            rejected += 1
+            kflag -= 1
+            _ms_retract(C, yh, told)
+            C[L_RMAX] = 2.0
+            if kflag <= -3:  # label 640: restart at order 1 from a fresh derivative
+                if kflag == -10:
+                    kflag = -1
+                    break
+                C[L_H] = C[L_H] * 0.1
+                for i in range(n):
+                    y[i] = yh[0, i]
+                _rhs_call(C[L_TN], y, savf, S, u, phi)
+                calls += 1
+                k = _first_bad(savf)
+                if k >= 0:
+                    bad[0], bad[1], bad[2] = k, C[L_TN], savf[k]
+                    return -9, calls, rejected
+                for i in range(n):
+                    yh[1, i] = C[L_H] * savf[i]
+                C[L_IPUP] = C[L_MITER]
+                C[L_IALTH] = 5.0
+                if nq != 1:
+                    C[L_NQ] = 1.0
+                    C[L_L] = 2.0
+                    _ms_reset(C, elco, el)
+                _ms_predict(C, yh)
+                pnorm = _ms_vmnorm(yh[0], ewt)
+                continue
+        else:  # success: update yh, maybe switch methods, choose h and order
+            kflag = 0
+            reset_rmax = True
+            C[L_NST] += 1.0
+            C[L_HU] = h
+            C[L_NQU] = nq
+            C[L_MUSED] = meth
+            l = int(C[L_L])
+            for j in range(l):
+                ej = el[j]
+                for i in range(n):
+                    yh[j, i] = yh[j, i] + ej * acor[i]
+            C[L_ICOUNT] -= 1.0
+            switched = False
+            if C[L_ICOUNT] < 0.0 and meth == 1:  # Adams: would BDF take a longer step?
+                clean = dsm > 100.0 * pnorm * UROUND and C[L_PDEST] != 0.0
+                if not (nq > 5 or (not clean and C[L_IRFLAG] == 0.0)):
+                    rh1 = 0.0
+                    rh2 = 0.0
+                    nqm2 = nq
+                    if not clean:
+                        rh2 = 2.0
+                        nqm2 = min(nq, mxords)
+                    else:
+                        exsm = 1.0 / l
+                        rh1 = 1.0 / (1.2 * dsm**exsm + 0.0000012)
+                        rh1it = 2.0 * rh1
+                        pdh = C[L_PDLAST] * abs(h)
+                        if pdh * rh1 > 0.00001:
+                            rh1it = sm1[nq - 1] / pdh
+                        rh1 = min(rh1, rh1it)
+                        if nq > mxords:
+                            nqm2 = mxords
+                            lm2 = mxords + 1
+                            exm2 = 1.0 / lm2
+                            dm2 = _ms_vmnorm(yh[lm2], ewt) / cm2[mxords - 1]
+                            rh2 = 1.0 / (1.2 * dm2**exm2 + 0.0000012)
+                        else:
+                            dm2 = dsm * (cm1[nq - 1] / cm2[nq - 1])
+                            rh2 = 1.0 / (1.2 * dm2**exsm + 0.0000012)
+                            nqm2 = nq
+                    if not clean or rh2 >= MS_RATIO * rh1:
+                        rh = rh2
+                        C[L_ICOUNT] = 20.0
+                        C[L_METH] = 2.0
+                        C[L_MITER] = 2.0  # jt = 2: finite-difference full Jacobian
+                        C[L_PDLAST] = 0.0
+                        C[L_NQ] = nqm2
+                        C[L_L] = nqm2 + 1
+                        switched = True
+            elif C[L_ICOUNT] < 0.0:  # BDF: would Adams take a step at least as long?
+                exsm = 1.0 / l
+                if mxordn >= nq:
+                    dm1 = dsm * (cm2[nq - 1] / cm1[nq - 1])
+                    rh1 = 1.0 / (1.2 * dm1**exsm + 0.0000012)
+                    nqm1 = nq
+                    exm1 = exsm
+                else:
+                    nqm1 = mxordn
+                    lm1 = mxordn + 1
+                    exm1 = 1.0 / lm1
+                    dm1 = _ms_vmnorm(yh[lm1], ewt) / cm1[mxordn - 1]
+                    rh1 = 1.0 / (1.2 * dm1**exm1 + 0.0000012)
+                rh1it = 2.0 * rh1
+                pdh = C[L_PDNORM] * abs(h)
+                if pdh * rh1 > 0.00001:
+                    rh1it = sm1[nqm1 - 1] / pdh
+                rh1 = min(rh1, rh1it)
+                rh2 = 1.0 / (1.2 * dsm**exsm + 0.0000012)
+                if rh1 * MS_RATIO >= 5.0 * rh2:
+                    dm1 = max(0.001, rh1) ** exm1 * dm1
+                    if dm1 > 1000.0 * UROUND * pnorm:
+                        rh = rh1
+                        C[L_ICOUNT] = 20.0
+                        C[L_METH] = 1.0
+                        C[L_MITER] = 0.0
+                        C[L_PDLAST] = 0.0
+                        C[L_NQ] = nqm1
+                        C[L_L] = nqm1 + 1
+                        switched = True
+            if switched:
+                C[L_NSWITCH] += 1.0
+                _ms_rescale(C, rh, yh, sm1)
+                break
+            C[L_IALTH] -= 1.0
+            if C[L_IALTH] == 0.0:
+                lmax = int(C[L_LMAX])
+                if l != lmax:
+                    for i in range(n):
+                        savf[i] = acor[i] - yh[lmax - 1, i]
+                    dup = _ms_vmnorm(savf, ewt) / tesco[nq - 1, 2]
+                    exup = 1.0 / (l + 1.0)
+                    rhup = 1.0 / (1.4 * dup**exup + 0.0000014)
+            else:
+                lmax = int(C[L_LMAX])
+                if not (C[L_IALTH] > 1.0 or l == lmax):
+                    for i in range(n):
+                        yh[lmax - 1, i] = acor[i]
+                reset_rmax = False
+                break
+        # ---- step size and order for the next step or the retry (labels 540-630)
+        l = int(C[L_L])
+        lmax = int(C[L_LMAX])
+        exsm = 1.0 / l
+        rhsm = 1.0 / (1.2 * dsm**exsm + 0.0000012)
+        rhdn = 0.0
+        if nq != 1:
+            ddn = _ms_vmnorm(yh[l - 1], ewt) / tesco[nq - 1, 0]
+            exdn = 1.0 / nq
+            rhdn = 1.0 / (1.3 * ddn**exdn + 0.0000013)
+        if meth == 1:
+            pdh = max(abs(h) * C[L_PDLAST], 0.000001)
+            if l < lmax:
+                rhup = min(rhup, sm1[l - 1] / pdh)
+            rhsm = min(rhsm, sm1[nq - 1] / pdh)
+            if nq > 1:
+                rhdn = min(rhdn, sm1[nq - 2] / pdh)
+            C[L_PDEST] = 0.0
+        if rhsm >= rhup:
+            if rhsm >= rhdn:
+                newq = nq
+                rh = rhsm
+            else:
+                newq = nq - 1
+                rh = rhdn
+                if kflag < 0 and rh > 1.0:
+                    rh = 1.0
+        elif rhup > rhdn:
+            newq = l
+            rh = rhup
+            if rh < 1.1:
+                C[L_IALTH] = 3.0
+                reset_rmax = False
+                break
+            r = el[l - 1] / l
+            for i in range(n):
+                yh[newq, i] = acor[i] * r
+            C[L_NQ] = newq
+            C[L_L] = newq + 1
+            _ms_reset(C, elco, el)
+            _ms_rescale(C, rh, yh, sm1)
+            reset_rmax = True
+            break
+        else:
+            newq = nq - 1
+            rh = rhdn
+            if kflag < 0 and rh > 1.0:
+                rh = 1.0
+        bypass = meth == 1 and rh * pdh * 1.00001 >= sm1[newq - 1]
+        if not bypass and kflag == 0 and rh < 1.1:
+            C[L_IALTH] = 3.0
+            reset_rmax = False
+            break
+        if kflag <= -2:
+            rh = min(rh, 0.2)
+        if newq != nq:
+            C[L_NQ] = newq
+            C[L_L] = newq + 1
+            _ms_reset(C, elco, el)
+        _ms_rescale(C, rh, yh, sm1)
+        if kflag == 0:
+            reset_rmax = True
+            break
+        _ms_predict(C, yh)
+        pnorm = _ms_vmnorm(yh[0], ewt)
+    if kflag == 0:
+        if reset_rmax:
+            C[L_RMAX] = 10.0
+        r = 1.0 / tesco[int(C[L_NQU]) - 1, 1]
+        for i in range(n):
+            acor[i] = acor[i] * r
+    C[L_HOLD] = C[L_H]
+    C[L_JSTART] = 1.0
+    return kflag, calls, rejected
+
+
+@_jit
+def lsoda_carry(S, t_grid, rec, C, Y, F, t_stop, rtol, atol, max_step, bound, max_nfev, tab, band):
+    """Integrate with LSODA from the carry ``(C, Y, F)`` until the first step that reaches
+    ``t_stop``; same contract as ``integrate_carry`` (see the module docstring).
+
+    ``tab = (sm1,)``: the Adams stability bounds of orders 1..12 (:mod:`.multistep`).
+    """
+    sm1 = tab[0]
+    n = Y.size
+    N = S[6].shape[0]
+    u = np.zeros(N)
+    phi = np.zeros(N)
+    scratch = np.empty(n)
+    o_yh, o_p, o_piv, o_ewt, o_savf, o_acor, o_elco, o_tesco, o_el, o_cm1, o_cm2 = _ms_layout(n)
+    yh = F[o_yh:o_p].reshape((MS_COLS, n))
+    P = F[o_p:o_piv].reshape((n, n))
+    ewt = F[o_ewt:o_savf]
+    savf = F[o_savf:o_acor]
+    acor = F[o_acor:o_elco]
+    elco = F[o_elco:o_tesco].reshape((12, 13))
+    tesco = F[o_tesco:o_el].reshape((12, 3))
+    el = F[o_el:o_cm1]
+    cm1 = F[o_cm1:o_cm2]
+    cm2 = F[o_cm2 : o_cm2 + 5]
+    piv = np.zeros(n, dtype=np.int64)
+    for i in range(n):
+        piv[i] = int(F[o_piv + i])
+    y = np.empty(n)
+    yprev = np.empty(n)
+    ytmp = np.empty(n)
+    bad = np.empty(3)
+    G = t_grid.size
+    t_end = t_grid[G - 1]
+    tcrit = t_end
+    t = C[C_T]
+    nfev = int(C[C_NFEV])
+    steps = int(C[C_STEPS])
+    rejected_steps = int(C[C_REJ])
+    filled = int(C[C_FILLED])
+    status = int(C[C_STATUS])
+    fidx = int(C[C_FIDX])
+    ftime = C[C_FTIME]
+    fval = C[C_FVAL]
+    for i in range(n):
+        y[i] = Y[i]
+    if C[C_STARTED] == 0.0:
+        C[C_STARTED] = 1.0
+        t = t_grid[0]
+        _sample(t, y, S, 0, rec, u, phi, scratch, band)
+        filled = 1
+        C[L_TN] = t
+        C[L_TSW] = t
+        C[L_METH] = 1.0
+        C[L_MITER] = 0.0
+        C[L_MAXORD] = 12.0
+        C[L_NQ] = 1.0
+        C[L_H] = 1.0
+        C[L_JSTART] = 0.0
+        C[L_HMXI] = 1.0 / max_step if math.isfinite(max_step) else 0.0
+        for i in range(n):
+            yh[0, i] = y[i]
+        if t_end > t:  # the initial derivative and LSODA's first step (block c)
+            _rhs_call(t, y, yh[1], S, u, phi)
+            nfev += 1
+            k = _first_bad(yh[1])
+            if k >= 0:
+                status, fidx, ftime, fval = ST_NONFINITE, k, t, yh[1, k]
+            for i in range(n):
+                ewt[i] = 1.0 / (rtol * abs(y[i]) + atol)
+            tdist = abs(t_end - t)
+            w0 = max(abs(t), abs(t_end))
+            if status == ST_OK and tdist < 2.0 * UROUND * w0:
+                status, ftime = ST_SMALL_STEP, t
+            tol = min(max(rtol, 100.0 * UROUND), 0.001)
+            sm = _ms_vmnorm(yh[1], ewt)
+            sm = 1.0 / (tol * w0 * w0) + tol * sm * sm
+            h0 = min(1.0 / math.sqrt(sm), tdist)
+            rh = abs(h0) * C[L_HMXI]
+            if rh > 1.0:
+                h0 = h0 / rh
+            C[L_H] = h0
+            for i in range(n):
+                yh[1, i] = h0 * yh[1, i]
+    elif status != ST_OK:
+        return
+    while t_end > t and status == ST_OK and t < t_stop:
+        if C[L_NST] > 0.0:  # itask = 5: never step past the horizon (block d)
+            tn = C[L_TN]
+            h = C[L_H]
+            tnext = tn + h * (1.0 + 4.0 * UROUND)
+            if (tnext - tcrit) * h > 0.0:
+                C[L_H] = (tcrit - tn) * (1.0 - 4.0 * UROUND)
+                if C[L_JSTART] >= 0.0:
+                    C[L_JSTART] = -2.0
+        for i in range(n):  # error weights from the current state (block e)
+            ewt[i] = 1.0 / (rtol * abs(yh[0, i]) + atol)
+        if UROUND * _ms_vmnorm(yh[0], ewt) > 0.01:
+            status, ftime = ST_TOO_ACCURATE, t
+            break
+        if C[L_TN] + C[L_H] == C[L_TN]:
+            status, ftime = ST_SMALL_STEP, t
+            break
+        for i in range(n):
+            yprev[i] = yh[0, i]
+        bad[0] = -1.0
+        kflag, calls, rej = _ms_stoda(
+            C, yh, y, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1, S, u, phi, bad
+        )
+        nfev += calls
+        rejected_steps += rej
+        if kflag == -9:
+            status, fidx, ftime, fval = ST_NONFINITE, int(bad[0]), bad[1], bad[2]
+            for i in range(n):
+                y[i] = yprev[i]
+            break
+        if kflag < 0:
+            status = ST_ERRTEST if kflag == -1 else ST_CONVERGENCE
+            ftime = C[L_TN]
+            for i in range(n):
+                y[i] = yh[0, i]
+            break
+        steps += 1
+        if C[L_METH] != C[L_MUSED]:  # a switch was made: complete it on the next step
+            C[L_TSW] = C[L_TN]
+            C[L_MAXORD] = 5.0 if C[L_METH] == 2.0 else 12.0
+            C[L_JSTART] = -1.0
+        tn = C[L_TN]
+        hit = abs(tn - tcrit) <= 100.0 * UROUND * (abs(tn) + abs(C[L_H]))
+        t_new = tcrit if hit else tn
+        for i in range(n):
+            y[i] = yh[0, i]
+        if max_nfev >= 0 and nfev > max_nfev:
+            status, ftime = ST_NFEV, t_new
+            t = t_new
+            break
+        hi = filled
+        while hi < G and t_grid[hi] <= t_new:
+            hi += 1
+        for g in range(filled, hi):  # the Nordsieck interpolant on the grid points
+            _ms_interp(t_grid[g], C, yh, ytmp)
+            _sample(t_grid[g], ytmp, S, g, rec, u, phi, scratch, band)
+        filled = hi
+        t = t_new
+        kmax = -1
+        big = -1.0
+        for q in range(n):
+            v = abs(y[q])
+            if math.isnan(v):
+                kmax = q
+                break
+            if v > big:
+                big = v
+                kmax = q
+        if not abs(y[kmax]) <= bound:
+            status = ST_DIVERGED if math.isfinite(y[kmax]) else ST_NONFINITE_STATE
+            fidx, ftime, fval = kmax, t, y[kmax]
+            break
+        if hit:
+            break
+    for i in range(n):
+        F[o_piv + i] = piv[i]
+    C[L_TREP] = t
+    _save_carry(
+        C,
+        Y,
+        y,
+        t,
+        abs(C[L_H]),
+        nfev,
+        steps,
+        rejected_steps,
+        filled,
+        status,
+        fidx,
+        ftime,
+        fval,
+        S,
+        rec,
+        u,
+        phi,
+        scratch,
+        band,
+    )
+
+
+@_jit
+def run_record_lsoda(S, x0, t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band):
+    """``run_record`` with LSODA: one whole run into ``rec``; returns ``(C, Y)``."""
+    C, Y, F = new_carry_lsoda(initial_state(S, x0, t_grid[0]))
+    lsoda_carry(S, t_grid, rec, C, Y, F, math.inf, rtol, atol, max_step, bound, max_nfev, tab, band)
+    return C, Y
+
+
+@_jit_parallel
+def run_batch_lsoda(
+    S, x0s, CPs, PHs, t_grid, rtol, atol, max_step, bound, max_nfev, tab, band, window
+):
+    """``run_batch`` with LSODA (same arguments and results)."""
+    R = x0s.shape[0]
+    si = S[6]
+    N = si.shape[0]
+    metrics = np.empty((R, N, 5))
+    info = np.empty((R, 7))
+    none = np.empty(0, dtype=np.int64)
+    G = t_grid.size
+    ring = _window_rows(t_grid, window)
+    for r in prange(R):
+        Sr = (S[0], S[1], S[2], S[3], S[4], S[5], si, CPs[r], PHs[r], S[9], S[10])
+        rec = new_record(G, 0, none, none, none, none, N, ring)
+        C, Y = run_record_lsoda(
+            Sr, x0s[r], t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band
+        )
+        status = int(C[C_STATUS])
+        finish_metrics(rec, int(C[C_ROWS]), status == ST_OK, Y, si, window, metrics[r])
+        info[r, 0] = status
+        info[r, 1] = C[C_FIDX]
+        info[r, 2] = C[C_FTIME]
+        info[r, 3] = C[C_FVAL]
+        info[r, 4] = C[C_NFEV]
+        info[r, 5] = C[C_STEPS]
+        info[r, 6] = C[C_REJ]
+    return metrics, info
