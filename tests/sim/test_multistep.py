@@ -1,0 +1,170 @@
+"""The compiled multistep integrator LSODA (sim/_fast/multistep_src.py).
+
+A port of the LSODA SciPy runs (Adams orders 1..12 / BDF orders 1..5, switching by the
+stiffness estimate), so it is checked against ``backend="reference", method="LSODA"``: the
+same step sequence up to rounding (on Example 2 the first 158 steps agree to 1e-14, through
+two method switches and four Jacobians; later the LU's rounding differs from LAPACK's), so
+RHS counts within a few per cent and errors against a tight DOP853 run of the same size.
+
+The default tests share one small plant (that of tests/data/diverging.toml: the failing gain
+and a stable one are the same compiled module); the shipped examples and the user scenario
+are ``slow`` (each new plant and method compiles for about a minute).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from resilient_dsc import simulate, simulate_batch
+from resilient_dsc.scenarios import load_scenario, scenario_from_dict
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+ROOT = Path(__file__).resolve().parents[2]
+LSODA = {"backend": "compiled", "method": "LSODA"}
+TOL = {"rtol": 1e-6, "atol": 1e-9}
+TIGHT = {"method": "DOP853", "rtol": 1e-11, "atol": 1e-13}
+
+
+def plant_states(result) -> list[str]:
+    return [n for n in result.names if re.fullmatch(r"x\d+_\d+", n)]
+
+
+def max_diff(a, b, names, t_from: float = 0.0) -> float:
+    assert np.array_equal(a.t, b.t)
+    keep = a.t >= t_from
+    return max(float(np.max(np.abs(a[n][keep] - b[n][keep]))) for n in names)
+
+
+def agreement(scenario, t_from: float = 0.0, tight_backend: str = "reference", **kw) -> dict:
+    """Compiled LSODA, SciPy's LSODA and a tight DOP853 run at rtol 1e-6 / atol 1e-9: the RHS
+    calls and each one's plant-state error against the tight run (printed: ``pytest -s``)."""
+    ours = simulate(scenario, **LSODA, **TOL, **kw)
+    scipy = simulate(scenario, backend="reference", method="LSODA", **TOL, **kw)
+    tight = simulate(scenario, backend=tight_backend, **TIGHT, **kw)
+    names = plant_states(tight)
+    out = {
+        "nfev": ours.stats["nfev"],
+        "nfev_scipy": scipy.stats["nfev"],
+        "steps": ours.stats["steps"],
+        "steps_scipy": scipy.stats["steps"],
+        "error": max_diff(ours, tight, names, t_from),
+        "error_scipy": max_diff(scipy, tight, names, t_from),
+        "status": (ours.status, scipy.status),
+    }
+    print(f"\n{scenario.name}: {out}")
+    return out
+
+
+def assert_agrees(a: dict, calls: float = 0.1) -> None:
+    assert a["status"] == ("ok", "ok")
+    assert abs(a["nfev"] - a["nfev_scipy"]) <= calls * a["nfev_scipy"]
+    assert abs(a["steps"] - a["steps_scipy"]) <= calls * a["steps_scipy"]
+    # same method, same tolerance: errors of the same size (rounding moves the steps)
+    assert a["error"] <= 3.0 * a["error_scipy"] + 1e-9
+    assert a["error_scipy"] <= 3.0 * a["error"] + 1e-9
+
+
+# ----------------------------------------------------------------------------- the small plant
+def small(L1: float):
+    """tests/data/diverging.toml with subsystem 1's gain ``L1`` (0.2 there: diverges)."""
+    data = tomllib.loads((DATA / "diverging.toml").read_text())
+    data["subsystems"][0]["controller"]["L"] = L1
+    data["name"] = f"small-L{L1:g}"
+    return scenario_from_dict(data)
+
+
+@pytest.fixture(scope="module")
+def stable():
+    return small(20.0)
+
+
+def test_small_plant_agrees_with_scipy_lsoda(stable):
+    a = agreement(stable, horizon=10.0)
+    assert_agrees(a)
+    assert a["error"] < 1e-4
+
+
+def test_divergence_report_has_the_shape_of_every_method():
+    sc = load_scenario(DATA / "diverging.toml")
+    ours = simulate(sc, **LSODA, **TOL)
+    ref = simulate(sc, backend="reference", method="LSODA", **TOL)
+    assert ours.status == ref.status == "diverged"
+    assert (ours.failure["subsystem"], ours.failure["signal"]) == (
+        ref.failure["subsystem"],
+        ref.failure["signal"],
+    )
+    assert ours.failure["time"] == pytest.approx(ref.failure["time"], rel=0.02)
+    assert abs(ours.failure["value"]) > 1e6
+    assert ours.t[-1] == pytest.approx(ours.failure["time"])  # partial trajectory + failure row
+    head = f"diverged: subsystem {ref.failure['subsystem']}, signal {ref.failure['signal']}"
+    assert ours.message.startswith(head)
+    assert "exceeded the divergence bound 1e+06" in ours.message
+
+
+def test_split_run_is_identical_to_one_call(stable):
+    """The carry holds the Nordsieck array, the LU and every LSODA scalar: progress pieces
+    take exactly the steps of one call."""
+    calls = []
+    whole = simulate(stable, **LSODA, **TOL)
+    split = simulate(stable, **LSODA, **TOL, progress=lambda t, T, n: calls.append(t))
+    assert len(calls) > 1
+    assert split.stats == {**split.stats, **{k: whole.stats[k] for k in ("nfev", "steps")}}
+    assert max_diff(split, whole, split.names) == 0.0
+
+
+def test_budget_counts_the_jacobian_columns(stable):
+    run = simulate(stable, **LSODA, **TOL, max_nfev=200)
+    assert run.status == "failed" and "max_nfev = 200" in run.message
+    assert run.stats["nfev"] > 200
+
+
+def test_overflow_is_nonfinite_where_scipy_says():
+    """The failing gain with no divergence bound: the state overflows after ~224 s; the first
+    non-finite derivative (a stage or a Jacobian column) ends the run, as on the reference."""
+    kw = {**TOL, "horizon": 600.0, "output_step": 1.0, "divergence_bound": 1e308}
+    ours = simulate(small(0.2), **LSODA, **kw)
+    ref = simulate(small(0.2), backend="reference", method="LSODA", **kw)
+    assert ours.status == ref.status == "nonfinite"
+    assert ours.failure["signal"] == ref.failure["signal"]
+    assert ours.failure["time"] == pytest.approx(ref.failure["time"], rel=1e-6)
+    assert ours.stats["nfev"] == pytest.approx(ref.stats["nfev"], rel=0.05)
+    assert ours.message.split(" at t = ")[0] == ref.message.split(" at t = ")[0]
+
+
+# ----------------------------------------------------------------------------- shipped examples
+@pytest.mark.slow
+def test_example2_agrees_with_scipy_lsoda():
+    """Measured: compiled 1,884 calls / error 2.6e-7, SciPy 1,809 / 2.6e-7 (T = 8 s)."""
+    a = agreement(load_scenario("example2"), 0.5, "compiled", horizon=8.0)
+    assert_agrees(a)
+    assert a["nfev"] < 3000  # RK45 at the same tolerance: 6,938
+
+
+@pytest.mark.slow
+def test_example1_agrees_with_scipy_lsoda():
+    a = agreement(load_scenario("example1"), 5.0, "compiled", horizon=8.0)
+    assert_agrees(a, calls=0.25)
+
+
+@pytest.mark.slow
+def test_user_scenario_agrees_with_scipy_lsoda():
+    a = agreement(load_scenario(ROOT / "examples" / "coupled_oscillators.toml"), horizon=15.0)
+    assert_agrees(a)
+
+
+@pytest.mark.slow
+def test_batch_kernel_runs_lsoda_as_simulate():
+    sc = load_scenario("example2")
+    runs = simulate_batch(sc, [{}, {"x0_scale": 0.5}], method="LSODA", **TOL)
+    one = simulate(sc, **LSODA, **TOL)
+    assert runs[0]["status"] == runs[1]["status"] == "ok"
+    assert runs[0]["stats"]["nfev"] == one.stats["nfev"]
+    assert runs[0]["stats"]["steps"] == one.stats["steps"]
+    sub = one.summary()[0]
+    assert math.isclose(runs[0]["subsystems"][0]["iae_x1"], sub["iae_x1"], rel_tol=1e-12)
