@@ -248,7 +248,8 @@ def integrate_device_compiled(
     (the loop turned stiff: explicit Runge-Kutta steps are capped by stability) ends as
     ``"failed"`` with the cause instead of crawling for hours. Returns a
     :class:`~resilient_dsc.sim.compiled.CompiledTrajectory` (``u{i}`` applied)."""
-    from ..sim._fast.rosenbrock import ROSENBROCK_METHODS
+    from ..sim._fast.multistep import MULTISTEP_METHODS
+    from ..sim._fast.rosenbrock import ROSENBROCK_METHODS, driver_entry
     from ..sim.compiled import (
         STATUS_CODES,
         CompiledTrajectory,
@@ -277,13 +278,10 @@ def integrate_device_compiled(
     rec = new_record_for(mod, t_grid, store, out_idx, N)
     band = SETTLING_THRESHOLD
     X0 = mod.initial_state(prep.S, prep.x0, t_grid[0])
-    stiff = opts.method in ROSENBROCK_METHODS
-    if stiff:
-        C, Y, F = mod.new_carry_rosenbrock(X0)
-        advance = mod.rosenbrock_carry
-    else:
-        C, Y, F = mod.new_carry(X0)
-        advance = mod.integrate_carry
+    # only an explicit pair is handed to the stiff method when stalled (LSODA switches itself)
+    stiff = opts.method in ROSENBROCK_METHODS or opts.method in MULTISTEP_METHODS
+    C, Y, F = driver_entry(mod, opts.method, "new_carry")(X0)
+    advance = driver_entry(mod, opts.method, "integrate_carry")
     switched = None
     t0, t_end = float(t_grid[0]), float(t_grid[-1])
     piece = (t_end - t0) / 1000.0
