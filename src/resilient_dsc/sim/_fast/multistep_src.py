@@ -846,40 +846,9 @@ def lsoda_carry(S, t_grid, rec, C, Y, F, t_stop, rtol, atol, max_step, bound, ma
     )
 
 
-@_jit
-def run_record_lsoda(S, x0, t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band):
-    """``run_record`` with LSODA: one whole run into ``rec``; returns ``(C, Y)``."""
-    C, Y, F = new_carry_lsoda(initial_state(S, x0, t_grid[0]))
-    lsoda_carry(S, t_grid, rec, C, Y, F, math.inf, rtol, atol, max_step, bound, max_nfev, tab, band)
-    return C, Y
-
-
-@_jit_parallel
-def run_batch_lsoda(
-    S, x0s, CPs, PHs, t_grid, rtol, atol, max_step, bound, max_nfev, tab, band, window
-):
-    """``run_batch`` with LSODA (same arguments and results)."""
-    R = x0s.shape[0]
-    si = S[6]
-    N = si.shape[0]
-    metrics = np.empty((R, N, 5))
-    info = np.empty((R, 7))
-    none = np.empty(0, dtype=np.int64)
-    G = t_grid.size
-    ring = _window_rows(t_grid, window)
-    for r in prange(R):
-        Sr = (S[0], S[1], S[2], S[3], S[4], S[5], si, CPs[r], PHs[r], S[9], S[10])
-        rec = new_record(G, 0, none, none, none, none, N, ring)
-        C, Y = run_record_lsoda(
-            Sr, x0s[r], t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band
-        )
-        status = int(C[C_STATUS])
-        finish_metrics(rec, int(C[C_ROWS]), status == ST_OK, Y, si, window, metrics[r])
-        info[r, 0] = status
-        info[r, 1] = C[C_FIDX]
-        info[r, 2] = C[C_FTIME]
-        info[r, 3] = C[C_FVAL]
-        info[r, 4] = C[C_NFEV]
-        info[r, 5] = C[C_STEPS]
-        info[r, 6] = C[C_REJ]
-    return metrics, info
+# One whole run and the batch kernel: the driver's own ``run_record``/``run_batch`` compiled
+# again with the LSODA carry and stepper in place of the explicit ones (same arguments, results).
+run_record_lsoda = _twin(
+    run_record, "run_record_lsoda", _jit, new_carry=new_carry_lsoda, integrate_carry=lsoda_carry
+)
+run_batch_lsoda = _twin(run_batch, "run_batch_lsoda", _jit_parallel, run_record=run_record_lsoda)
