@@ -94,10 +94,11 @@ def simulate(
     backend : {"reference", "compiled"}, optional
         ``"reference"``: SciPy method classes (see :mod:`resilient_dsc.sim.reference`), the
         oracle of the tests; ``"compiled"``: the same loop and laws compiled with Numba,
-        integrated by a Numba port of SciPy's RK23/RK45/DOP853 or by the Rosenbrock-W method
-        ROS34PW2 (see :mod:`resilient_dsc.sim.compiled`). Unset: chosen automatically, see
-        :func:`choose_path` (compiled whenever Numba is importable and the compiled path can
-        run the request; ``result.stats["choice"]`` says what ran and why,
+        integrated by a Numba port of SciPy's RK23/RK45/DOP853, by the Rosenbrock-W method
+        ROS34PW2 or by a port of SciPy's LSODA (see :mod:`resilient_dsc.sim.compiled`).
+        Unset: chosen automatically, see :func:`choose_path` (compiled whenever Numba is
+        importable and the compiled path can run the request; ``result.stats["choice"]``
+        says what ran and why,
         ``result.stats["note"]`` why the reference path ran instead).
     method, rtol, atol, max_step : integrator settings (SciPy semantics). Unset values come
         from the scenario's ``[solver]`` table, then from :class:`ReferenceOptions`
