@@ -40,9 +40,7 @@ def _stiff() -> None:
     from .sim.batch import simulate_batch
 
     simulate("example2", backend="compiled", method="ROS34PW2", horizon=0.05)
-    simulate(
-        "example2", backend="compiled", method="ROS34PW2", horizon=0.05, progress=lambda *a: 0
-    )
+    simulate("example2", backend="compiled", method="ROS34PW2", horizon=0.05, progress=lambda *a: 0)
     simulate_batch("example2", [{}], method="ROS34PW2", horizon=0.05)
 
 

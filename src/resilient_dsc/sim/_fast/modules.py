@@ -90,6 +90,7 @@ ENGINE_SOURCES = (
     "driver_src.py",  # the closed-loop RHS, the explicit pairs, recording, checks, carry
     "sampled_src.py",  # the sampled-data real loop
     "rosenbrock_src.py",  # the stiff Rosenbrock-W integrator
+    "multistep_src.py",  # LSODA: Adams / BDF with automatic switching
 )
 
 
