@@ -51,14 +51,16 @@ def simulate(
         ``"reference"``: SciPy method classes (see :mod:`resilient_dsc.sim.reference`), the
         oracle of the tests; ``"compiled"``: the same loop and laws compiled with Numba,
         integrated by a Numba port of SciPy's RK23/RK45/DOP853, by the Rosenbrock-W method
-        ROS34PW2 or by a port of SciPy's LSODA (see :mod:`resilient_dsc.sim.compiled`). Unset: chosen automatically, see
-        :func:`choose_path` (compiled whenever Numba is importable and the compiled path can
-        run the request; ``result.stats["choice"]`` says what ran and why,
-        ``result.stats["note"]`` why the reference path ran instead).
+        ROS34PW2 or by a port of SciPy's LSODA (see :mod:`resilient_dsc.sim.compiled`).
+        Unset: chosen automatically, see :func:`~resilient_dsc.sim.simulate.choose_path`
+        (compiled whenever Numba is importable and the compiled path can run the request;
+        ``result.stats["choice"]`` says what ran and why, ``result.stats["note"]`` why the
+        reference path ran instead).
     method, rtol, atol, max_step : integrator settings (SciPy semantics). Unset values come
-        from the scenario's ``[solver]`` table, then from :class:`ReferenceOptions`
-        (DOP853, rtol 1e-11, atol 1e-13); with ``backend`` and ``method`` both unset the
-        method is chosen for the problem (:func:`choose_path`; rtol and atol still come from
+        from the scenario's ``[solver]`` table, then from
+        :class:`~resilient_dsc.sim.ReferenceOptions` (DOP853, rtol 1e-11, atol 1e-13); with
+        ``backend`` and ``method`` both unset the method is chosen for the problem
+        (:func:`~resilient_dsc.sim.simulate.choose_path`; rtol and atol still come from
         the call, then ``[solver]``).
     divergence_bound : float
         A state beyond this magnitude ends the run with status ``"diverged"`` (default 1e6).

@@ -1,10 +1,10 @@
 """Compile the engine's entry points ahead of use, each once, on several cores.
 
-The compiled engine is one module for every plant (:mod:`resilient_dsc.sim._fast.modules`); each entry point
-compiles on its first call on a machine and is cached on disk. :func:`warm_engine` makes
-those first calls on a tiny run each, spread over processes, so a test run, a cluster image
-or a new laptop pays the compile once, in parallel, before the real work. Already cached
-entry points load in about a second.
+The compiled engine is one module for every plant (:mod:`resilient_dsc.sim._fast.modules`);
+each entry point compiles on its first call on a machine and is cached on disk.
+:func:`warm_engine` makes those first calls on a tiny run each, spread over processes, so a
+test run, a cluster image or a new laptop pays the compile once, in parallel, before the real
+work. Already cached entry points load in about a second.
 """
 
 from __future__ import annotations
