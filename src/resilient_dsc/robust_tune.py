@@ -9,9 +9,9 @@ from .tune.api import TuneResult
 from .tune.api import tune as _tune
 
 
-def tune(spec, out, **options) -> TuneResult:
+def tune(spec, *, out, **options) -> TuneResult:
     kw = {"falsifier": falsify_round, **options}
-    return _tune(spec, out, **kw)
+    return _tune(spec, out=out, **kw)
 
 
 tune.__doc__ = _tune.__doc__

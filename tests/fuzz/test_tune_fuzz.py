@@ -13,7 +13,7 @@ from hypothesis import given
 
 tune_spec = pytest.importorskip("resilient_dsc.tune.spec")
 
-FILES = sorted((REPO / "tuning").glob("*.toml"))
+FILES = sorted(p for p in (REPO / "tuning").glob("*.toml") if not p.name.startswith("falsify_"))
 BASES = [tomllib.loads(p.read_text()) for p in FILES]
 BYTES = [p.read_bytes() for p in FILES]
 if not BASES:

@@ -23,6 +23,7 @@ output_step = 0.05
 stable_bound = 1.0
 backend = "compiled"
 rtol = 1e-7
+method = "DOP853"
 atol = 1e-9
 batch_size = 4
 {budget}
