@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out
-PYTEST_ARGS ?= -m "not slow"
+PYTEST_ARGS ?= -m "not slow" -n 2
 
 .PHONY: run test test-all lint format bench clean docs
 
@@ -18,11 +18,11 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 run: $(VENV)/.installed  ## reproduce the paper into out/
 	$(BIN)/resilient-dsc reproduce --out $(OUT)
 
-test: $(VENV)/.installed docs/node_modules/.installed  ## the test suite (slow tests deselected)
+test: $(VENV)/.installed docs/node_modules/.installed  ## the test suite (slow tests deselected), both cores
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
 test-all: $(VENV)/.installed docs/node_modules/.installed
-	$(BIN)/python -m pytest -q -m ""
+	$(BIN)/python -m pytest -q -m "" -n 2
 
 lint: $(VENV)/.installed
 	$(BIN)/ruff check src tests benchmarks

@@ -44,6 +44,16 @@ def _stiff() -> None:
     simulate_batch("example2", [{}], method="ROS34PW2", horizon=0.05)
 
 
+def _multistep() -> None:
+    """LSODA: one run, a run in pieces and the batch kernel."""
+    from .front import simulate
+    from .sim.batch import simulate_batch
+
+    simulate("example2", backend="compiled", method="LSODA", horizon=0.05)
+    simulate("example2", backend="compiled", method="LSODA", horizon=0.05, progress=lambda *a: 0)
+    simulate_batch("example2", [{}], method="LSODA", horizon=0.05)
+
+
 def _parallel() -> None:
     """The parallel twins (loops of at least ``PARALLEL_MIN_STATES`` states)."""
     from .front import simulate
@@ -53,8 +63,9 @@ def _parallel() -> None:
 
 #: name -> job that compiles a group of entry points (largest first)
 WARM_JOBS: dict[str, Callable[[], None]] = {
-    "explicit": _explicit,
     "parallel": _parallel,
+    "explicit": _explicit,
+    "multistep": _multistep,
     "stiff": _stiff,
     "sampled": _sampled,
     "batch": _batch,

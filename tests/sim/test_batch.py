@@ -137,3 +137,20 @@ def test_warm_engine_runs_its_jobs_and_refuses_unknown_ones():
     with pytest.raises(ValueError, match="unknown warm-up job"):
         warm_engine(["nope"])
     assert {"explicit", "batch", "sampled", "stiff", "parallel"} <= set(WARM_JOBS)
+
+
+def test_large_batch_takes_the_multistep_method_where_it_needs_fewer_calls():
+    """16+ runs, no method named: LSODA is measured on the nominal run against the automatic
+    choice and taken when it needs fewer RHS calls (Example 2: about a third)."""
+    from resilient_dsc.sim.batch import PROBE_MIN_RUNS
+
+    kw = {"horizon": 4.0, "rtol": 1e-6, "atol": 1e-9}
+    variations = [{"x0_scale": 0.9 + 0.01 * k} for k in range(PROBE_MIN_RUNS)]
+    runs = simulate_batch("example2", variations, **kw)
+    rk = simulate_batch("example2", variations[:1], method="RK45", **kw)[0]
+    assert {r["stats"]["method"] for r in runs} == {"LSODA"}
+    assert "fewer RHS calls than RK45" in runs[0]["stats"]["choice"]
+    assert all(r["status"] == "ok" for r in runs)
+    assert runs[0]["stats"]["nfev"] < 0.6 * rk["stats"]["nfev"]
+    ub = [s["ultimate_bound"] for s in runs[0]["subsystems"]]
+    assert ub == pytest.approx([s["ultimate_bound"] for s in rk["subsystems"]], rel=1e-3, abs=1e-6)

@@ -252,7 +252,9 @@ def simulate_batch(
     horizon, output_step, method, rtol, atol, max_step, divergence_bound, max_nfev
         As in :func:`simulate`; with ``method`` unset the method is the one
         :func:`simulate`'s automatic choice takes for the base scenario (so a run of the batch
-        takes the steps of the same run through ``simulate``); each run's ``stats`` names
+        takes the steps of the same run through ``simulate``), except that a compiled batch
+        of at least :data:`PROBE_MIN_RUNS` runs measures LSODA against it on the nominal run
+        and takes LSODA when it needs fewer right-hand-side calls; each run's ``stats`` names
         the ``method`` and the ``choice``.
     progress : bool
         Print ``batch: done/total runs`` to stderr between chunks.
@@ -281,6 +283,8 @@ def simulate_batch(
     choice = "as given"
     if method is None:  # simulate's automatic choice of the method: the same steps
         method, why = _auto_method(scenario, controller, given)
+        if backend == "compiled" and len(variations) >= PROBE_MIN_RUNS and method in PROBED:
+            method, why = _probe_multistep(scenario, controller, given, method, why)
         given["method"] = method
         choice = f"auto: {method}: {why}"
     if backend == "reference" or return_trajectories:
@@ -290,6 +294,33 @@ def simulate_batch(
     for run in runs:
         run["stats"].update(method=given["method"], choice=choice)
     return runs
+
+
+#: batches of at least this many runs with no method named measure the multistep method
+#: against the automatic choice on the nominal run (two runs: noise beside the batch)
+PROBE_MIN_RUNS = 16
+PROBED = ("RK45", "DOP853")  #: the explicit choices the multistep method is measured against
+
+
+def _probe_multistep(scenario, controller, given, method, why) -> tuple[str, str]:
+    """LSODA instead of ``method`` when, on the base scenario's run, it reaches the same
+    tolerances (both ``ok``) with fewer right-hand-side calls (its Jacobians included)."""
+    sc = scenario.with_gains(resolve_gains(scenario, controller))
+    kw = {k: v for k, v in given.items() if k != "method"}
+    calls = {}
+    for m in (method, "LSODA"):
+        res = simulate_loop(sc, backend="compiled", method=m, **kw)
+        calls[m] = res.stats["nfev"] if res.status == "ok" else None
+    base, multi = calls[method], calls["LSODA"]
+    if base is not None and multi is not None and multi < base:
+        return "LSODA", (
+            f"fewer RHS calls than {method} on the nominal run ({multi:,} vs {base:,}, "
+            f"both ok at rtol {given['rtol'] or 'default'})"
+        )
+    return (
+        method,
+        f"{why}; LSODA measured on the nominal run: {multi or 'not ok'} RHS calls vs {base}",
+    )
 
 
 def _auto_method(scenario: Scenario, controller, given: dict) -> tuple[str, str]:
