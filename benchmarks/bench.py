@@ -130,7 +130,11 @@ def example_row(name: str, repeats: int) -> dict:
     """Baseline script vs the whole ``simulate`` call (defaults, and explicit compiled RK45)."""
     base = _baseline()
     base.RTOL, base.ATOL = USER["rtol"], USER["atol"]
-    variants = {"defaults": dict(USER), "compiled RK45": dict(EXPLICIT)}
+    variants = {
+        "defaults": dict(USER),
+        "compiled RK45": dict(EXPLICIT),
+        "compiled LSODA": {**EXPLICIT, "method": "LSODA"},
+    }
     for kw in variants.values():  # warm-up: compile or load the cache, fill the caches
         _whole_call(name, kw)
     _, b_nfev, Yb = base.run(name, full=True)
@@ -183,10 +187,12 @@ def example_row(name: str, repeats: int) -> dict:
     return out
 
 
-def batch_row(runs: int, repeats: int) -> dict:
+def batch_row(runs: int, repeats: int, method: str | None = "RK45") -> dict:
+    """``simulate_batch`` of ``runs`` Example 2 variations; ``method=None``: the automatic
+    choice (a batch this large measures LSODA against RK45 on the nominal run)."""
     from resilient_dsc.sim.batch import simulate_batch
 
-    settings = {"method": "RK45", **USER}
+    settings = {**USER} if method is None else {"method": method, **USER}
     variations = [{"x0_scale": float(s)} for s in np.linspace(0.5, 1.5, runs)]
     simulate_batch("example2", variations[:4], **settings)  # warm-up
     rates = []
@@ -196,8 +202,10 @@ def batch_row(runs: int, repeats: int) -> dict:
         rates.append(runs / (time.perf_counter() - start))
     import numba
 
+    used = out[0]["stats"]["method"]
+    label = f"automatic ({used})" if method is None else method
     return {
-        "what": f"batch of {runs} Example 2 variations (x0_scale), RK45 rtol 1e-6, atol 1e-9",
+        "what": f"batch of {runs} Example 2 variations (x0_scale), {label}, rtol 1e-6, atol 1e-9",
         "kind": "batch",
         "runs_per_s": _spread(rates),
         "ok_runs": sum(r["status"] == "ok" for r in out),
@@ -210,12 +218,12 @@ def batch_row(runs: int, repeats: int) -> dict:
 SWEEP_OVERRIDES = {"controllers": ["proposed"], "method": "RK45", "rtol": 1e-6, "atol": 1e-9}
 
 
-def sweep_row(batch_rate: float | None) -> dict:
+def sweep_row(batch_rate: float | None, method: str = "RK45") -> dict:
     """The grid of ``sweeps/example2_phi.toml`` at the batch row's settings on 2 workers; the
     rate the sweep writes to sweep.json."""
     what = (
-        "sweep: sweeps/example2_phi.toml's grid, proposed controller, RK45 rtol 1e-6 (the batch "
-        "row's settings), 2 workers, rate as the sweep reports it"
+        f"sweep: sweeps/example2_phi.toml's grid, proposed controller, {method} rtol 1e-6 (the "
+        "batch row's settings), 2 workers, rate as the sweep reports it"
     )
     try:
         import tomllib
@@ -226,7 +234,7 @@ def sweep_row(batch_rate: float | None) -> dict:
     except ImportError as exc:  # pragma: no cover - the sweep extra
         return {"what": what, "kind": "note", "note": f"not available: {exc}"}
     spec = tomllib.loads((ROOT / "sweeps" / "example2_phi.toml").read_text())
-    spec.update(SWEEP_OVERRIDES)
+    spec.update(SWEEP_OVERRIDES, method=method)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "example2_phi_rk45.toml"
         path.write_text(tomlkit.dumps(spec))
@@ -382,11 +390,14 @@ def measure(quick: bool = False, progress=print) -> list[dict]:
     progress("bench: batch ...")
     batch = batch_row(200 if quick else 1000, 2 if quick else 3)
     rows.append(batch)
+    auto = batch_row(200 if quick else 1000, 2 if quick else 3, method=None)
+    rows.append(auto)
     if quick:
         rows.append({"what": "sweep Example 2", "kind": "note", "note": "skipped in --quick"})
     else:
         progress("bench: sweep (2 workers) ...")
         rows.append(sweep_row(batch["runs_per_s"]["median"]))
+        rows.append(sweep_row(auto["runs_per_s"]["median"], method="LSODA"))
     N = 1000 if quick else 10000
     progress(f"bench: run ring:{N} as a process ...")
     rows.append(

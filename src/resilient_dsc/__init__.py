@@ -19,6 +19,7 @@ from .sim import SimulationFailed, SimulationResult, choose_domination_L
 from .sim.batch import simulate_batch
 from .sweep import sweep
 from .tune import TuneResult
+from .warm import warm_engine
 
 __version__ = "0.1.0"
 
@@ -44,4 +45,5 @@ __all__ = [
     "simulate_batch",
     "sweep",
     "tune",
+    "warm_engine",
 ]

@@ -255,9 +255,10 @@ class PlantTables:
     meta: np.ndarray
 
     @property
-    def depth(self) -> int:
-        """Largest stack any program needs."""
-        return int(self.meta[:, 7].max()) if self.meta.shape[0] else 1
+    def stack_size(self) -> int:
+        """Stack slots for every member of the largest group at once (the evaluator's
+        scratch, ``System.stack``)."""
+        return int((self.meta[:, 0] * self.meta[:, 7]).max()) if self.meta.shape[0] else 1
 
 
 def tables(groups: list[ShapeGroup]) -> PlantTables:

@@ -19,6 +19,7 @@ arrays (see :mod:`.system`)::
             by ``1 + a sin(w t + p)`` (the sweep and tuning axes)
     S.u_max (N,): actuator limit, the plant gets ``sat(u_i)`` at ``u_max[i]`` (inf: none);
             each controller's observer keeps its commanded u_i
+    S.stack: scratch of the plant evaluator (one stack slice per member of the largest group)
     S.hold (N + 1,): ``hold[0] = 0`` continuous-time controllers; ``hold[0] = 1`` the
             sampled-data hold: u_i = ``hold[1 + i]`` (already saturated) and the controller
             states stay constant (zero derivative) between samples
@@ -51,13 +52,14 @@ def _run_system(S, cp, ph):
         ph,
         S.u_max,
         S.hold,
+        np.empty(S.stack.size),  # each run of a batch evaluates the plant on its own stack
     )
 
 
 @_inline
 def _phi(t, S, phi):
     """phi_i(t) of (1), with the per-subsystem override ``S.phi_overrides`` (batch variations)."""
-    phi_all(t, phi, S.phi_ints, S.phi_floats, S.phi_meta)
+    phi_all(t, phi, S.phi_ints, S.phi_floats, S.phi_meta, S.stack)
     ph = S.phi_overrides
     for i in range(phi.size):
         if ph[i, 0] == 1.0:
@@ -150,7 +152,7 @@ def _outputs(t, X, dX, S, u, phi):
 def _rhs(t, X, dX, S, u, phi):
     """dX/dt of the closed loop (same layout and order of operations as ClosedLoop.rhs)."""
     _outputs(t, X, dX, S, u, phi)
-    psi_all(t, X, u, dX, S.psi_ints, S.psi_floats, S.psi_meta)
+    psi_all(t, X, u, dX, S.psi_ints, S.psi_floats, S.psi_meta, S.stack)
     si = S.layout
     for i in range(si.shape[0]):
         n = si[i, 0]

@@ -23,103 +23,100 @@ def _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, sb):
     c = po
     while c < end:
         op = it[c]
-        if op < 10:  # loads
-            a = it[c + 1]
-            if op == 5:
-                v = ft[q + a]
-            elif op == 3:
-                v = x[it[k] + a]
-            elif op == 2:
-                v = x[it[k + 2]]
-            elif op == 4:
-                v = x[it[k + 3 + a]]
-            elif op == 1:
-                v = u[it[k + 1]]
-            else:
-                v = t
-            stk[sp] = v
-            sp += 1
-        elif op < 15:  # binary operators
-            sp -= 1
-            r = stk[sp]
-            left = stk[sp - 1]
-            if op == 12:
-                v = left * r
-            elif op == 10:
-                v = left + r
-            elif op == 11:
-                v = left - r
-            elif op == 13:
-                v = left / r
-            else:
-                v = _pow(left, r)
-            stk[sp - 1] = v
-        elif op < 20:  # unary operators, in place
-            w = stk[sp - 1]
-            if op == 15:
-                v = w * w
-            elif op == 18:
-                v = -w
-            elif op == 16:
-                v = w * w * w
-            else:
-                v = (w * w) * (w * w)
-            stk[sp - 1] = v
-        elif op >= 31 and op <= 33:  # functions of two arguments
-            sp -= 1
-            r = stk[sp]
-            left = stk[sp - 1]
-            if op == 31:
-                v = math.atan2(left, r)
-            elif op == 32:
-                v = min(left, r)
-            else:
-                v = max(left, r)
-            stk[sp - 1] = v
-        else:  # functions of one argument, in place
-            w = stk[sp - 1]
-            if op == 20:
-                v = math.sin(w)
-            elif op == 21:
-                v = math.cos(w)
-            elif op == 22:
-                v = math.tan(w)
-            elif op == 23:
-                v = math.exp(w)
-            elif op == 24:
-                v = math.log(w)
-            elif op == 25:
-                v = math.sqrt(w)
-            elif op == 26:
-                v = abs(w)
-            elif op == 27:
-                v = math.tanh(w)
-            elif op == 28:
-                v = math.sinh(w)
-            elif op == 29:
-                v = math.cosh(w)
-            elif op == 30:
-                v = math.atan(w)
-            else:
-                v = _sign(w)
-            stk[sp - 1] = v
+        a = it[c + 1]
         c += 2
+        if op == 5:  # the most frequent first: parameters, own states, products, sums
+            stk[sp] = ft[q + a]
+            sp += 1
+        elif op == 3:
+            stk[sp] = x[it[k] + a]
+            sp += 1
+        elif op == 12:
+            sp -= 1
+            stk[sp - 1] = stk[sp - 1] * stk[sp]
+        elif op == 10:
+            sp -= 1
+            stk[sp - 1] = stk[sp - 1] + stk[sp]
+        elif op == 2:
+            stk[sp] = x[it[k + 2]]
+            sp += 1
+        elif op == 4:
+            stk[sp] = x[it[k + 3 + a]]
+            sp += 1
+        elif op == 11:
+            sp -= 1
+            stk[sp - 1] = stk[sp - 1] - stk[sp]
+        elif op == 20:
+            stk[sp - 1] = math.sin(stk[sp - 1])
+        elif op == 0:
+            stk[sp] = t
+            sp += 1
+        elif op == 1:
+            stk[sp] = u[it[k + 1]]
+            sp += 1
+        elif op == 13:
+            sp -= 1
+            stk[sp - 1] = stk[sp - 1] / stk[sp]
+        elif op == 15:
+            w = stk[sp - 1]
+            stk[sp - 1] = w * w
+        elif op == 18:
+            stk[sp - 1] = -stk[sp - 1]
+        elif op == 21:
+            stk[sp - 1] = math.cos(stk[sp - 1])
+        else:
+            v, sp = _rare_op(op, stk, sp)
+            stk[sp - 1] = v
     return stk[sb]
 
 
 @_inline
-def _stack_size(meta):
-    """Stack slots for every member of the largest group at once."""
-    size = 1
-    for s in range(meta.shape[0]):
-        size = max(size, meta[s, 0] * meta[s, 7])
-    return size
+def _rare_op(op, stk, sp):
+    """The less frequent operators: ``(value on top, new stack pointer)``."""
+    if op == 14 or (op >= 31 and op <= 33):  # two operands
+        sp -= 1
+        r = stk[sp]
+        left = stk[sp - 1]
+        if op == 14:
+            return _pow(left, r), sp
+        if op == 31:
+            return math.atan2(left, r), sp
+        if op == 32:
+            return min(left, r), sp
+        return max(left, r), sp
+    w = stk[sp - 1]
+    if op == 16:
+        v = w * w * w
+    elif op == 17:
+        v = (w * w) * (w * w)
+    elif op == 22:
+        v = math.tan(w)
+    elif op == 23:
+        v = math.exp(w)
+    elif op == 24:
+        v = math.log(w)
+    elif op == 25:
+        v = math.sqrt(w)
+    elif op == 26:
+        v = abs(w)
+    elif op == 27:
+        v = math.tanh(w)
+    elif op == 28:
+        v = math.sinh(w)
+    elif op == 29:
+        v = math.cosh(w)
+    elif op == 30:
+        v = math.atan(w)
+    else:
+        v = _sign(w)
+    return v, sp
 
 
 @_inline
-def psi_all(t, x, u, out, it, ft, meta):
-    """``out[k] = psi_k(t, x, u)`` for every member of every group (overwrites ``out``)."""
-    stk = np.empty(_stack_size(meta))
+def psi_all(t, x, u, out, it, ft, meta, stk):
+    """``out[k] = psi_k(t, x, u)`` for every member of every group (overwrites ``out``);
+    ``stk`` holds a stack slice for every member of the largest group
+    (``PlantTables.stack_size``)."""
     for s in range(meta.shape[0]):
         M, io, stride, fo, npar, po, n_ops, depth = meta[s]
         for r in prange(M):  # parallel in the *_par twins
@@ -128,9 +125,8 @@ def psi_all(t, x, u, out, it, ft, meta):
 
 
 @_inline
-def phi_all(t, phi, it, ft, meta):
+def phi_all(t, phi, it, ft, meta, stk):
     """``phi[i] = phi_i(t)`` for every subsystem (its program reads ``t`` and numbers only)."""
-    stk = np.empty(_stack_size(meta))
     for s in range(meta.shape[0]):
         M, io, stride, fo, npar, po, n_ops, depth = meta[s]
         for r in prange(M):
@@ -142,4 +138,4 @@ def phi_all(t, phi, it, ft, meta):
 @_jit
 def _psi_call(t, x, u, out, it, ft, meta):
     """:func:`psi_all` behind a real call (tests of the evaluator)."""
-    psi_all(t, x, u, out, it, ft, meta)
+    psi_all(t, x, u, out, it, ft, meta, np.empty(max(1, (meta[:, 0] * meta[:, 7]).max())))

@@ -98,6 +98,7 @@ class System(NamedTuple):
     phi_overrides: np.ndarray  #: (N, 4) sensitivity overrides [mode, a, w, p]
     u_max: np.ndarray  #: (N,) actuator limits (inf: none)
     hold: np.ndarray  #: (N + 1,) sampled-data hold: [on, u_1..u_N]
+    stack: np.ndarray  #: scratch of the plant evaluator (not shared between runs)
 
 
 def system_tuple(
@@ -115,8 +116,9 @@ def system_tuple(
     ph = np.ascontiguousarray(ph, dtype=np.float64).reshape(-1, 4)
     umax = np.ascontiguousarray(umax, dtype=np.float64)
     hold = np.zeros(umax.size + 1) if hold is None else np.ascontiguousarray(hold, np.float64)
+    stack = np.empty(max(psi.stack_size, phi.stack_size))
     return System(
-        psi.it, psi.ft, psi.meta, phi.it, phi.ft, phi.meta, lay.sysint, cp, ph, umax, hold
+        psi.it, psi.ft, psi.meta, phi.it, phi.ft, phi.meta, lay.sysint, cp, ph, umax, hold, stack
     )
 
 
