@@ -140,8 +140,9 @@ def test_warm_engine_runs_its_jobs_and_refuses_unknown_ones():
 
 
 def test_large_batch_takes_the_multistep_method_where_it_needs_fewer_calls():
-    """16+ runs, no method named: LSODA is measured on the nominal run against the automatic
-    choice and taken when it needs fewer RHS calls (Example 2: about a third)."""
+    """A large batch with no method named measures LSODA against the automatic choice on a few
+    of its own runs and takes it where it needs fewer RHS calls on each (Example 2: a third);
+    on Example 1, where it needs more, the explicit pair stays."""
     from resilient_dsc.sim.batch import PROBE_MIN_RUNS
 
     kw = {"horizon": 4.0, "rtol": 1e-6, "atol": 1e-9}
@@ -154,3 +155,6 @@ def test_large_batch_takes_the_multistep_method_where_it_needs_fewer_calls():
     assert runs[0]["stats"]["nfev"] < 0.6 * rk["stats"]["nfev"]
     ub = [s["ultimate_bound"] for s in runs[0]["subsystems"]]
     assert ub == pytest.approx([s["ultimate_bound"] for s in rk["subsystems"]], rel=1e-3, abs=1e-6)
+    kept = simulate_batch("example1", [{}] * PROBE_MIN_RUNS, horizon=2.0, rtol=1e-6, atol=1e-9)
+    assert kept[0]["stats"]["method"] == "RK45"
+    assert "LSODA measured on 4 runs of the batch" in kept[0]["stats"]["choice"]

@@ -253,9 +253,10 @@ def simulate_batch(
         As in :func:`simulate`; with ``method`` unset the method is the one
         :func:`simulate`'s automatic choice takes for the base scenario (so a run of the batch
         takes the steps of the same run through ``simulate``), except that a compiled batch
-        of at least :data:`PROBE_MIN_RUNS` runs measures LSODA against it on the nominal run
-        and takes LSODA when it needs fewer right-hand-side calls; each run's ``stats`` names
-        the ``method`` and the ``choice``.
+        of at least :data:`PROBE_MIN_RUNS` runs whose variations keep the gains measures LSODA
+        against it on :data:`PROBE_RUNS` of its own runs and takes LSODA when it needs at most
+        :data:`PROBE_GAIN` of the right-hand-side calls on every one; each run's ``stats``
+        names the ``method`` and the ``choice``.
     progress : bool
         Print ``batch: done/total runs`` to stderr between chunks.
 
@@ -283,8 +284,15 @@ def simulate_batch(
     choice = "as given"
     if method is None:  # simulate's automatic choice of the method: the same steps
         method, why = _auto_method(scenario, controller, given)
-        if backend == "compiled" and len(variations) >= PROBE_MIN_RUNS and method in PROBED:
-            method, why = _probe_multistep(scenario, controller, given, method, why)
+        big = (
+            backend == "compiled" and not return_trajectories and len(variations) >= PROBE_MIN_RUNS
+        )
+        fixed_gains = not any("gains" in v for v in variations)  # LSODA's cost moves with them
+        if big and fixed_gains and method in PROBED:
+            given["method"] = method
+            method, why = _probe_multistep(
+                scenario, variations, controller, workers, given, method, why
+            )
         given["method"] = method
         choice = f"auto: {method}: {why}"
     if backend == "reference" or return_trajectories:
@@ -296,31 +304,44 @@ def simulate_batch(
     return runs
 
 
-#: batches of at least this many runs with no method named measure the multistep method
-#: against the automatic choice on the nominal run (two runs: noise beside the batch)
-PROBE_MIN_RUNS = 16
+#: compiled batches of at least this many runs with no method named and no gain variations
+#: measure the multistep method against the automatic choice on PROBE_RUNS of their own runs
+#: (<= 12% extra runs); with gains varying (tune) the explicit pair stays: measured on
+#: tuning/example2.toml, LSODA chosen this way made the search 40% slower (stiff trial gains)
+PROBE_MIN_RUNS = 64
+PROBE_RUNS = 4
+PROBE_GAIN = 0.8  #: LSODA must need at most this share of the calls on every probed run
 PROBED = ("RK45", "DOP853")  #: the explicit choices the multistep method is measured against
 
 
-def _probe_multistep(scenario, controller, given, method, why) -> tuple[str, str]:
-    """LSODA instead of ``method`` when, on the base scenario's run, it reaches the same
-    tolerances (both ``ok``) with fewer right-hand-side calls (its Jacobians included)."""
-    sc = scenario.with_gains(resolve_gains(scenario, controller))
-    kw = {k: v for k, v in given.items() if k != "method"}
-    calls = {}
-    for m in (method, "LSODA"):
-        res = simulate_loop(sc, backend="compiled", method=m, **kw)
-        calls[m] = res.stats["nfev"] if res.status == "ok" else None
-    base, multi = calls[method], calls["LSODA"]
-    if base is not None and multi is not None and multi < base:
-        return "LSODA", (
-            f"fewer RHS calls than {method} on the nominal run ({multi:,} vs {base:,}, "
-            f"both ok at rtol {given['rtol'] or 'default'})"
-        )
-    return (
-        method,
-        f"{why}; LSODA measured on the nominal run: {multi or 'not ok'} RHS calls vs {base}",
+def _probe_multistep(scenario, variations, controller, workers, given, method, why):
+    """``("LSODA", why)`` when, on ``PROBE_RUNS`` runs of the batch itself (evenly spaced, so
+    their gains, profiles and initial states), LSODA reaches the same tolerances (all ``ok``)
+    with at most ``PROBE_GAIN`` of ``method``'s right-hand-side calls (Jacobians included) on
+    every one; else ``(method, why)`` with the measurement. LSODA's probe runs get a budget of
+    that many calls, so a probe where it loses costs about one run of ``method`` each."""
+    R = len(variations)
+    picks = sorted({round(k * (R - 1) / (PROBE_RUNS - 1)) for k in range(PROBE_RUNS)})
+    sample = [variations[k] for k in picks]
+    ours = _compiled(scenario, sample, controller, workers, {**given, "method": method}, False)
+    if any(r["status"] != "ok" for r in ours):
+        return method, f"{why}; LSODA not measured (a probed run is not ok with {method})"
+    calls = [r["stats"]["nfev"] for r in ours]
+    budget = int(PROBE_GAIN * max(calls))
+    theirs = _compiled(
+        scenario,
+        sample,
+        controller,
+        workers,
+        {**given, "method": "LSODA", "max_nfev": budget},
+        False,
     )
+    multi = [r["stats"]["nfev"] if r["status"] == "ok" else None for r in theirs]
+    wins = all(m is not None and m <= PROBE_GAIN * c for m, c in zip(multi, calls, strict=True))
+    seen = f"on {len(sample)} runs of the batch: {sum(calls):,} RHS calls with {method}"
+    if wins:
+        return "LSODA", f"fewer RHS calls than {method} {seen}, {sum(multi):,} with LSODA"
+    return method, f"{why}; LSODA measured {seen}, not <= {PROBE_GAIN:g}x on every run with LSODA"
 
 
 def _auto_method(scenario: Scenario, controller, given: dict) -> tuple[str, str]:
