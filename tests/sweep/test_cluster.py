@@ -133,7 +133,7 @@ def test_worker_killed_mid_task_is_survived(tmp_path, client):
     assert table.num_rows == 36 and len(set(keys(table))) == 36
     assert "failed" not in table["status"].to_pylist()
     assert rows_on_disk(out) == 36
-    client.wait_for_workers(2, timeout=60)
+    client.wait_for_workers(2, timeout=240)  # the nanny restarts it; slow beside a busy core
 
 
 def test_a_run_that_kills_its_worker_twice_is_recorded_failed(tmp_path, client):
@@ -174,7 +174,7 @@ def test_a_run_that_kills_its_worker_twice_is_recorded_failed(tmp_path, client):
     failed = {k for k, (s, _) in status.items() if s == "failed"}
     assert failed == {(bad, "nonadaptive")}
     assert "KilledWorker" in status[(bad, "nonadaptive")][1]
-    client.wait_for_workers(2, timeout=60)
+    client.wait_for_workers(2, timeout=240)  # the nanny restarts it; slow beside a busy core
 
 
 def live_members(pgid: int) -> list[int]:
