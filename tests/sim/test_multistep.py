@@ -192,3 +192,16 @@ def test_batch_kernel_runs_lsoda_as_simulate():
     assert runs[0]["stats"]["steps"] == one.stats["steps"]
     sub = one.summary()[0]
     assert math.isclose(runs[0]["subsystems"][0]["iae_x1"], sub["iae_x1"], rel_tol=1e-12)
+
+
+def test_stats_report_jacobians_and_switches():
+    """``result.stats`` of an LSODA run names its Jacobians and method switches (the carry
+    slots the Python side reads are the engine's own)."""
+    from resilient_dsc.sim._fast.modules import engine_module
+    from resilient_dsc.sim._fast.multistep import CARRY_JACOBIANS, CARRY_SWITCHES
+
+    mod = engine_module()
+    assert (mod.L_NJE, mod.L_NSWITCH) == (CARRY_JACOBIANS, CARRY_SWITCHES)
+    r = simulate("example2", backend="compiled", method="LSODA", horizon=4.0, rtol=1e-6, atol=1e-9)
+    assert r.ok and r.stats["jacobians"] >= 1 and r.stats["switches"] >= 1
+    assert r.stats["nfev"] > r.stats["jacobians"] * 19  # each Jacobian: 18 states + 1 call

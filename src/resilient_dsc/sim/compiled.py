@@ -228,7 +228,13 @@ def new_record_for(mod, t_grid: np.ndarray, store: np.ndarray, out_idx: dict, N:
 
 
 def run_stats(opts: ReferenceOptions, C: np.ndarray, status: str, wall: float) -> dict:
-    """``result.stats`` of a compiled run from its carry ``C`` (counters in slots 2..4)."""
+    """``result.stats`` of a compiled run from its carry ``C`` (counters in slots 2..4; LSODA
+    also reports its Jacobians and its switches between Adams and BDF)."""
+    from ._fast.multistep import CARRY_JACOBIANS, CARRY_SWITCHES, MULTISTEP_METHODS
+
+    extra = {}
+    if opts.method in MULTISTEP_METHODS and C.size > CARRY_SWITCHES:
+        extra = {"jacobians": int(C[CARRY_JACOBIANS]), "switches": int(C[CARRY_SWITCHES])}
     return {
         "backend": "compiled",
         "method": opts.method,
@@ -240,6 +246,7 @@ def run_stats(opts: ReferenceOptions, C: np.ndarray, status: str, wall: float) -
         "rejected": int(C[4]),
         "status": status,
         "wall_s": wall,
+        **extra,
     }
 
 

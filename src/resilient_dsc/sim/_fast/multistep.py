@@ -25,6 +25,10 @@ def multistep_tableau(method: str = "LSODA") -> tuple:
     return (_SM1.copy(),)
 
 
+#: slots of the LSODA carry ``C`` that ``result.stats`` reports (``L_NJE``, ``L_NSWITCH`` of
+#: ``multistep_src``): Jacobians evaluated and switches between Adams and BDF
+CARRY_JACOBIANS, CARRY_SWITCHES = 37, 43
+
 #: driver entry point -> its LSODA counterpart in the generated module
 ENTRIES = {
     "run_record": "run_record_lsoda",
