@@ -202,9 +202,10 @@ def numba_available() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
-#: with the scenario's compiled module not yet in the disk cache, the automatic choice runs
-#: loops up to this many states on the reference path (a first compile takes ~30-120 s on
-#: a 2-core machine, ~50x a reference run of Example 2 at rtol 1e-6); larger loops compile
+#: with the engine's entry point not yet compiled on this machine (once, for every plant), the
+#: automatic choice runs loops up to this many states on the reference path (compiling an
+#: entry point takes ~20-70 s on a 2-core machine, ~50x a reference run of Example 2 at rtol
+#: 1e-6); larger loops compile
 COLD_MAX_STATES = 200
 
 
@@ -292,9 +293,9 @@ def choose_path(
         note = f"reference backend: the compiled backend does not run {method}"
     elif loop.n_states <= COLD_MAX_STATES and not _cached_or_false(loop, method):
         note = (
-            f"reference backend: the compiled code of this scenario and {method} is not cached "
-            "yet (a first compile takes about a minute; run once with backend='compiled' to "
-            "build it)"
+            f"reference backend: the compiled engine's {method} is not cached yet on this machine "
+            "(compiled once for every plant, in about a minute: run once with "
+            "backend='compiled', or resilient_dsc.warm_engine() for every entry point)"
         )
     if note is not None and method in COMPILED_ONLY_METHODS:
         if named:  # asked for by name: the compiled backend's own error says what is missing
