@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import tomllib
+
 import pytest
 
 from resilient_dsc.cli import main as cli_main
@@ -127,3 +129,14 @@ def test_fingerprint_ignores_trials_and_validation():
     b = tune_spec_from_dict({**base, "trials": 30, "validation": {"samples": 7}})
     c = tune_spec_from_dict({**base, "seed": 2})
     assert a.fingerprint() == b.fingerprint() != c.fingerprint()
+
+
+def test_every_compiled_method_is_accepted_and_others_refused(tmp_path, capsys):
+    """A tune spec names any method the compiled batch kernel runs (LSODA, ROS34PW2 too)."""
+    from resilient_dsc.sim import COMPILED_METHODS
+
+    tree = tomllib.loads(spec_text())
+    for method in COMPILED_METHODS:
+        assert tune_spec_from_dict({**tree, "method": method}).solver.method == method
+    line = _cli_error(tmp_path, capsys, 'method = "Radau"\n' + spec_text())
+    assert ": method: must be one of " in line and "LSODA" in line

@@ -1,5 +1,6 @@
 """How it is integrated: closed-loop assembly and the SciPy reference path."""
 
+from ._fast.system import COMPILED_METHODS
 from .closed_loop import ClosedLoop
 from .gain_rule import L_GRID, GainRuleError, choose_domination_L
 from .reference import METHODS, ReferenceOptions
@@ -7,6 +8,7 @@ from .result import SimulationFailed, SimulationResult
 from .simulate import output_grid, resolve_gains, simulate_loop
 
 __all__ = [
+    "COMPILED_METHODS",
     "L_GRID",
     "METHODS",
     "ClosedLoop",

@@ -45,6 +45,7 @@ from typing import Any
 
 from ..errors import InputError
 from ..scenarios.schema import CONTROLLER_TYPES, one_line, read_toml_file
+from ..sim import COMPILED_METHODS
 from ..sweep.spec import (
     AXES,
     GAIN_FIELDS,
@@ -63,7 +64,7 @@ METRICS: dict[str, str] = {
     "settling_time": "last time |x_{i,1}| leaves the 0.02 band (horizon if never inside)",
 }
 SAMPLERS = ("tpe", "nsga2", "cmaes", "gp", "random")
-_METHODS = ("RK23", "RK45", "DOP853")
+_METHODS = COMPILED_METHODS  #: tune runs the compiled batch kernel: every method it runs
 _TOP = {
     "name",
     "scenario",
