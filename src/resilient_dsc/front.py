@@ -90,6 +90,17 @@ def simulate(
     if backend is not None and backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     devices = dict(sample_period=sample_period, u_max=u_max, quantum=quantum, noise=noise)
+    common = dict(
+        controller=controller,
+        horizon=horizon,
+        output_step=output_step,
+        method=method,
+        rtol=rtol,
+        atol=atol,
+        max_step=max_step,
+        divergence_bound=divergence_bound,
+        max_nfev=max_nfev,
+    )
     if dict(scenario.options).get("realloop") is not None or any(
         v is not None for v in devices.values()
     ):
@@ -97,32 +108,5 @@ def simulate(
             raise InputError("signals: a real-loop run stores every signal; omit signals")
         # backend unset: the real loop's own default (realloop decides what it can compile)
         chosen = {} if backend is None else {"backend": backend}
-        return simulate_realloop(
-            scenario,
-            **chosen,
-            controller=controller,
-            horizon=horizon,
-            output_step=output_step,
-            method=method,
-            rtol=rtol,
-            atol=atol,
-            max_step=max_step,
-            divergence_bound=divergence_bound,
-            max_nfev=max_nfev,
-            **devices,
-        )
-    return simulate_loop(
-        scenario,
-        controller=controller,
-        horizon=horizon,
-        output_step=output_step,
-        backend=backend,
-        method=method,
-        rtol=rtol,
-        atol=atol,
-        max_step=max_step,
-        divergence_bound=divergence_bound,
-        max_nfev=max_nfev,
-        signals=signals,
-        progress=progress,
-    )
+        return simulate_realloop(scenario, **chosen, **common, **devices)
+    return simulate_loop(scenario, backend=backend, signals=signals, progress=progress, **common)
