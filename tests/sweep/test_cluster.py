@@ -26,6 +26,13 @@ def client():
         yield c
 
 
+@pytest.fixture
+def own_client():
+    """A cluster of its own, for a test that kills its workers (the shared one stays whole)."""
+    with local_cluster(2) as c:
+        yield c
+
+
 def keys(table):
     return list(zip(table["run_id"].to_pylist(), table["controller"].to_pylist(), strict=True))
 
@@ -112,7 +119,8 @@ def test_cli_connects_to_a_running_scheduler(tmp_path, client, capsys):
     assert rows_on_disk(tmp_path / "o") == 24
 
 
-def test_worker_killed_mid_task_is_survived(tmp_path, client):
+def test_worker_killed_mid_task_is_survived(tmp_path, own_client):
+    client = own_client
     spec = write_spec(tmp_path, text=wide(6))  # 12 runs, 36 one-simulation tasks
     out = tmp_path / "o"
     result = {}
@@ -133,10 +141,11 @@ def test_worker_killed_mid_task_is_survived(tmp_path, client):
     assert table.num_rows == 36 and len(set(keys(table))) == 36
     assert "failed" not in table["status"].to_pylist()
     assert rows_on_disk(out) == 36
-    client.wait_for_workers(2, timeout=240)  # the nanny restarts it; slow beside a busy core
+    client.wait_for_workers(2, timeout=120)  # the nanny restarts the killed worker
 
 
-def test_a_run_that_kills_its_worker_twice_is_recorded_failed(tmp_path, client):
+def test_a_run_that_kills_its_worker_twice_is_recorded_failed(tmp_path, own_client):
+    client = own_client
     spec = write_spec(tmp_path, "batch_size = 4")
     from resilient_dsc.sweep import load_spec, make_plan
 
@@ -174,7 +183,6 @@ def test_a_run_that_kills_its_worker_twice_is_recorded_failed(tmp_path, client):
     failed = {k for k, (s, _) in status.items() if s == "failed"}
     assert failed == {(bad, "nonadaptive")}
     assert "KilledWorker" in status[(bad, "nonadaptive")][1]
-    client.wait_for_workers(2, timeout=240)  # the nanny restarts it; slow beside a busy core
 
 
 def live_members(pgid: int) -> list[int]:
