@@ -1,8 +1,8 @@
 # ruff: noqa: F821
 """Closed-loop right-hand side and embedded Runge-Kutta driver (source text, not a module).
 
-This file is *never imported*: :mod:`.modules` appends its text to each generated plant
-module, after ``psi_all``/``phi_all`` (see :mod:`.codegen`) and the imports of the law
+This file is *never imported*: :mod:`.modules` joins its text into the one engine module,
+after ``psi_all``/``phi_all`` (see :mod:`.codegen`) and the imports of the law
 functions ``dsc_rhs``, ``dsc_init``, ``domination_rhs``, ``domination_init`` of
 :mod:`resilient_dsc.control.laws` (the single source of the control law, compiled here by
 Numba) and of ``_jit``/``_jit_parallel``/``np``/``math``/``prange``.
@@ -23,6 +23,11 @@ arrays (see :mod:`.system`)::
     S.hold (N + 1,): ``hold[0] = 0`` continuous-time controllers; ``hold[0] = 1`` the
             sampled-data hold: u_i = ``hold[1 + i]`` (already saturated) and the controller
             states stay constant (zero derivative) between samples
+
+One step loop (``_drive``, below): every integrator of the engine is a *stepper* plugged into
+it (the explicit pairs here, ROS34PW2 in ``rosenbrock_src``, LSODA in ``multistep_src``), so the
+sampling of the grid, the counters, the carry, the budget and the divergence checks are one
+piece of code; the sampled-data loop (``sampled_src``) runs it on each hold interval.
 
 Integrator: SciPy's explicit Runge-Kutta pairs (RK23, RK45, DOP853) with SciPy's semantics
 (``select_initial_step``, RMS error norm with ``scale = atol + max(|y|, |y_new|) rtol``,
@@ -436,28 +441,42 @@ def new_carry(X0):
     return C, X0.copy(), np.empty(X0.size)
 
 
-@_jit
-def integrate_carry(
-    S, t_grid, rec, C, Y, F, t_stop, rtol, atol, max_step, bound, max_nfev, tab, band
-):
+# The one step loop. Every integrator of the engine (the explicit pairs here, ROS34PW2 in
+# rosenbrock_src, LSODA in multistep_src) is a *stepper*: seven functions under the names
+# below, which ``_drive`` calls and ``_twin`` swaps in (``integrate_carry``,
+# ``rosenbrock_carry``, ``lsoda_carry`` are ``_drive`` compiled with each stepper), so the
+# sampling of the grid, the bookkeeping (counters, carry), the budget and the divergence check
+# run in one loop for all of them:
+#
+#   _stepper_work(S, n, F, tab)        -> W, the method's work arrays (views of the carry F)
+#   _stepper_start(t, t_end, y, ytmp, C, F, W, S, u, phi, rtol, atol, max_step, tab)
+#                                      -> (h_abs, calls, status, fidx, ftime, fval)
+#   _stepper_step(t, t_end, y, ynew, ytmp, h_abs, nfev, max_nfev, C, F, W, S, u, phi,
+#                 rtol, atol, max_step, tab)
+#                                      -> (t_new, h_abs, calls, rejected, status, fidx, ftime,
+#                                          fval): one accepted step into ``ynew``; on failure
+#                                          ``y`` holds the state at ``t``
+#   _stepper_dense_prepare(t, t_new, y, ynew, ytmp, C, F, W, S, u, phi, tab) -> calls
+#   _stepper_dense(tg, t, t_new, y, ynew, out, C, F, W, tab)   the state at grid time ``tg``
+#   _stepper_accepted(y, C, F, W, tab)  after an accepted step (``y`` is the new state)
+#   _stepper_finish(t, C, F, W, tab)    end of a piece (the method's own carry slots)
+
+
+def _drive(S, t_grid, rec, C, Y, F, t_stop, rtol, atol, max_step, bound, max_nfev, tab, band):
     """Integrate the closed loop from the carry ``(C, Y, F)`` over ``t_grid`` until the first
-    accepted step that reaches ``t_stop`` (inf: the horizon), recording rows into ``rec``;
-    see the module docstring. ``tab = (dop, A, B, C, E, E3, E5, P, D, AX, CX, n_stages,
-    error_order)``. Updates the carry in place (rows past ``C[C_ROWS]`` are unused)."""
-    dop, A, B, CC, E, E3, E5, P, DD, AX, CX, n_stages, err_order = tab
+    accepted step that reaches ``t_stop`` (inf: the horizon), recording rows into ``rec``
+    through :func:`_sample`; see the module docstring for the checks. Updates the carry in
+    place (rows past ``C[C_ROWS]`` are unused). Compiled once per stepper (see above)."""
     n = Y.size
     N = S.layout.shape[0]
     u = np.zeros(N)
     phi = np.zeros(N)
     scratch = np.empty(n)
-    n_extra = AX.shape[0] if dop else 0
-    K = np.empty((n_stages + 1 + n_extra, n))
-    Q = np.empty((max(P.shape[1], DD.shape[0] + 3), n))
+    W = _stepper_work(S, n, F, tab)
     G = t_grid.size
     y = Y.copy()
     ynew = np.empty(n)
     ytmp = np.empty(n)
-    f = F
     t_end = t_grid[G - 1]
     t = C[C_T]
     h_abs = C[C_H]
@@ -469,96 +488,42 @@ def integrate_carry(
     fidx = int(C[C_FIDX])
     ftime = C[C_FTIME]
     fval = C[C_FVAL]
-    exponent = -1.0 / (err_order + 1.0)
     if C[C_STARTED] == 0.0:
         C[C_STARTED] = 1.0
         t = t_grid[0]
         _sample(t, y, S, 0, rec, u, phi, scratch, band)
         filled = 1
-        h_abs, calls, status, fidx, ftime, fval = _first_step(
-            t, t_end, y, f, K[1], ytmp, S, u, phi, rtol, atol, max_step, err_order
+        h_abs, calls, status, fidx, ftime, fval = _stepper_start(
+            t, t_end, y, ytmp, C, F, W, S, u, phi, rtol, atol, max_step, tab
         )
         nfev += calls
     elif status != ST_OK:
         return
     while t_end > t and status == ST_OK and t < t_stop:
-        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
-        if h_abs > max_step:
-            h_abs = max_step
-        elif h_abs < min_step:
-            h_abs = min_step
-        accepted = False
-        rejected = False
-        h = 0.0
-        t_new = t
-        while not accepted:
-            if h_abs < min_step:
-                status, ftime = ST_SMALL_STEP, t
-                break
-            t_new = t + h_abs
-            if t_new > t_end:
-                t_new = t_end
-            h = t_new - t
-            h_abs = abs(h)
-            for q in prange(n):
-                K[0, q] = f[q]
-            bad = -1
-            for s in range(1, n_stages + 1):
-                if s < n_stages:
-                    yin = ytmp
-                    _combine(ytmp, y, K, A[s], s, h)
-                    ts = t + CC[s] * h
-                else:
-                    yin = ynew
-                    _combine(ynew, y, K, B, n_stages, h)
-                    ts = t_new
-                _rhs(ts, yin, K[s], S, u, phi)  # the one inlined call site (hot loop)
-                nfev += 1
-                bad = _first_bad(K[s])
-                if bad >= 0:
-                    status, fidx, ftime, fval = ST_NONFINITE, bad, ts, K[s, bad]
-                    break
-            if bad >= 0:
-                break
-            if dop:
-                e5 = 0.0
-                e3 = 0.0
-                for q in prange(n):
-                    sc = atol + max(abs(y[q]), abs(ynew[q])) * rtol
-                    a5 = 0.0
-                    a3 = 0.0
-                    for r in range(n_stages + 1):
-                        a5 += K[r, q] * E5[r]
-                        a3 += K[r, q] * E3[r]
-                    e5 += (a5 / sc) ** 2
-                    e3 += (a3 / sc) ** 2
-                if e5 == 0.0 and e3 == 0.0:
-                    err = 0.0
-                else:
-                    err = abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
-            else:
-                acc2 = 0.0
-                for q in prange(n):
-                    sc = atol + max(abs(y[q]), abs(ynew[q])) * rtol
-                    a1 = 0.0
-                    for r in range(n_stages + 1):
-                        a1 += K[r, q] * E[r]
-                    acc2 += (a1 * h / sc) ** 2
-                err = math.sqrt(acc2 / n)
-            if err < 1.0:
-                if err == 0.0:
-                    factor = MAX_FACTOR
-                else:
-                    factor = min(MAX_FACTOR, SAFETY * err**exponent)
-                if rejected:
-                    factor = min(1.0, factor)
-                h_abs *= factor
-                accepted = True
-            else:
-                h_abs *= max(MIN_FACTOR, SAFETY * err**exponent)
-                rejected = True
-                rejected_steps += 1
-        if status != ST_OK:
+        t_new, h_abs, calls, rej, st, fi, ft, fv = _stepper_step(
+            t,
+            t_end,
+            y,
+            ynew,
+            ytmp,
+            h_abs,
+            nfev,
+            max_nfev,
+            C,
+            F,
+            W,
+            S,
+            u,
+            phi,
+            rtol,
+            atol,
+            max_step,
+            tab,
+        )
+        nfev += calls
+        rejected_steps += rej
+        if st != ST_OK:
+            status, fidx, ftime, fval = st, fi, ft, fv
             break
         steps += 1
         if max_nfev >= 0 and nfev > max_nfev:
@@ -569,74 +534,21 @@ def integrate_carry(
         hi = filled
         while hi < G and t_grid[hi] <= t_new:
             hi += 1
-        if hi > filled:  # dense output on the grid points of (t, t_new]
-            if dop:
-                for s in range(AX.shape[0]):
-                    row = n_stages + 1 + s
-                    _combine(ytmp, y, K, AX[s], row, h)
-                    _rhs_call(t + CX[s] * h, ytmp, K[row], S, u, phi)
-                    nfev += 1
-                for q in prange(n):
-                    dy = ynew[q] - y[q]
-                    Q[0, q] = dy
-                    Q[1, q] = h * K[0, q] - dy
-                    Q[2, q] = 2.0 * dy - h * (K[n_stages, q] + K[0, q])
-                    for m in range(DD.shape[0]):
-                        acc = 0.0
-                        for r in range(DD.shape[1]):
-                            acc += DD[m, r] * K[r, q]
-                        Q[3 + m, q] = h * acc
-                nF = DD.shape[0] + 3
-            else:
-                nF = P.shape[1]
-                for q in prange(n):
-                    for m in range(nF):
-                        acc = 0.0
-                        for r in range(n_stages + 1):
-                            acc += K[r, q] * P[r, m]
-                        Q[m, q] = acc
+        if hi > filled:  # the stepper's dense output on the grid points of (t, t_new]
+            nfev += _stepper_dense_prepare(t, t_new, y, ynew, ytmp, C, F, W, S, u, phi, tab)
             for g in range(filled, hi):
-                x = (t_grid[g] - t) / h
-                if dop:
-                    for q in prange(n):
-                        v = 0.0
-                        for m in range(nF):
-                            v += Q[nF - 1 - m, q]
-                            if m % 2 == 0:
-                                v *= x
-                            else:
-                                v *= 1.0 - x
-                        ytmp[q] = v + y[q]
-                else:
-                    for q in prange(n):
-                        v = 0.0
-                        p = 1.0
-                        for m in range(nF):
-                            p *= x
-                            v += Q[m, q] * p
-                        ytmp[q] = h * v + y[q]
+                _stepper_dense(t_grid[g], t, t_new, y, ynew, ytmp, C, F, W, tab)
                 _sample(t_grid[g], ytmp, S, g, rec, u, phi, scratch, band)
             filled = hi
-        kmax = -1
-        big = -1.0
-        for q in range(n):
-            v = abs(ynew[q])
-            if math.isnan(v):
-                kmax = q
-                break
-            if v > big:
-                big = v
-                kmax = q
+        kmax = _largest(ynew)
         t = t_new
         y, ynew = ynew, y
-        for q in prange(n):
-            f[q] = K[n_stages, q]
+        _stepper_accepted(y, C, F, W, tab)
         if not abs(y[kmax]) <= bound:
             status = ST_DIVERGED if math.isfinite(y[kmax]) else ST_NONFINITE_STATE
             fidx, ftime, fval = kmax, t, y[kmax]
             break
-        if t >= t_end:
-            break
+    _stepper_finish(t, C, F, W, tab)
     _save_carry(
         C,
         Y,
@@ -658,6 +570,228 @@ def integrate_carry(
         scratch,
         band,
     )
+
+
+@_inline
+def _largest(v):
+    """Index of the first NaN of ``v``, else of its largest |entry| (the divergence check)."""
+    kmax = -1
+    big = -1.0
+    for q in range(v.size):
+        a = abs(v[q])
+        if math.isnan(a):
+            return q
+        if a > big:
+            big = a
+            kmax = q
+    return kmax
+
+
+# The explicit pairs as a stepper: SciPy's RungeKutta step (``_step_impl``) and dense output.
+# ``tab = (dop, A, B, C, E, E3, E5, P, D, AX, CX, n_stages, error_order)``; ``F`` is the FSAL
+# derivative f(t, y).
+
+
+@_inline
+def _rk_work(S, n, F, tab):
+    """Stages ``K`` (with DOP853's extra dense-output stages) and the dense coefficients ``Q``."""
+    dop, A, B, CC, E, E3, E5, P, DD, AX, CX, n_stages, err_order = tab
+    n_extra = AX.shape[0] if dop else 0
+    K = np.empty((n_stages + 1 + n_extra, n))
+    Q = np.empty((max(P.shape[1], DD.shape[0] + 3), n))
+    return K, Q
+
+
+@_inline
+def _rk_start(t, t_end, y, ytmp, C, F, W, S, u, phi, rtol, atol, max_step, tab):
+    """f(t0, y0) into ``F`` and SciPy's initial step."""
+    K, Q = W
+    return _first_step(t, t_end, y, F, K[1], ytmp, S, u, phi, rtol, atol, max_step, tab[12])
+
+
+@_inline
+def _rk_step(
+    t, t_end, y, ynew, ytmp, h_abs, nfev, max_nfev, C, F, W, S, u, phi, rtol, atol, max_step, tab
+):
+    """One accepted step of the explicit pair (rejected attempts shrink ``h_abs``)."""
+    dop, A, B, CC, E, E3, E5, P, DD, AX, CX, n_stages, err_order = tab
+    K, Q = W
+    f = F
+    n = y.size
+    exponent = -1.0 / (err_order + 1.0)
+    calls = 0
+    rejected_steps = 0
+    status, fidx, ftime, fval = ST_OK, -1, math.nan, math.nan
+    min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+    if h_abs > max_step:
+        h_abs = max_step
+    elif h_abs < min_step:
+        h_abs = min_step
+    accepted = False
+    rejected = False
+    t_new = t
+    while not accepted:
+        if h_abs < min_step:
+            status, ftime = ST_SMALL_STEP, t
+            break
+        t_new = t + h_abs
+        if t_new > t_end:
+            t_new = t_end
+        h = t_new - t
+        h_abs = abs(h)
+        for q in prange(n):
+            K[0, q] = f[q]
+        bad = -1
+        for s in range(1, n_stages + 1):
+            if s < n_stages:
+                yin = ytmp
+                _combine(ytmp, y, K, A[s], s, h)
+                ts = t + CC[s] * h
+            else:
+                yin = ynew
+                _combine(ynew, y, K, B, n_stages, h)
+                ts = t_new
+            _rhs(ts, yin, K[s], S, u, phi)  # the one inlined call site (hot loop)
+            calls += 1
+            bad = _first_bad(K[s])
+            if bad >= 0:
+                status, fidx, ftime, fval = ST_NONFINITE, bad, ts, K[s, bad]
+                break
+        if bad >= 0:
+            break
+        if dop:
+            e5 = 0.0
+            e3 = 0.0
+            for q in prange(n):
+                sc = atol + max(abs(y[q]), abs(ynew[q])) * rtol
+                a5 = 0.0
+                a3 = 0.0
+                for r in range(n_stages + 1):
+                    a5 += K[r, q] * E5[r]
+                    a3 += K[r, q] * E3[r]
+                e5 += (a5 / sc) ** 2
+                e3 += (a3 / sc) ** 2
+            if e5 == 0.0 and e3 == 0.0:
+                err = 0.0
+            else:
+                err = abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
+        else:
+            acc2 = 0.0
+            for q in prange(n):
+                sc = atol + max(abs(y[q]), abs(ynew[q])) * rtol
+                a1 = 0.0
+                for r in range(n_stages + 1):
+                    a1 += K[r, q] * E[r]
+                acc2 += (a1 * h / sc) ** 2
+            err = math.sqrt(acc2 / n)
+        if err < 1.0:
+            if err == 0.0:
+                factor = MAX_FACTOR
+            else:
+                factor = min(MAX_FACTOR, SAFETY * err**exponent)
+            if rejected:
+                factor = min(1.0, factor)
+            h_abs *= factor
+            accepted = True
+        else:
+            h_abs *= max(MIN_FACTOR, SAFETY * err**exponent)
+            rejected = True
+            rejected_steps += 1
+    return t_new, h_abs, calls, rejected_steps, status, fidx, ftime, fval
+
+
+@_inline
+def _rk_dense_prepare(t, t_new, y, ynew, ytmp, C, F, W, S, u, phi, tab):
+    """The dense-output coefficients ``Q`` of the step (DOP853: its 3 extra stages)."""
+    dop, A, B, CC, E, E3, E5, P, DD, AX, CX, n_stages, err_order = tab
+    K, Q = W
+    n = y.size
+    h = t_new - t
+    calls = 0
+    if dop:
+        for s in range(AX.shape[0]):
+            row = n_stages + 1 + s
+            _combine(ytmp, y, K, AX[s], row, h)
+            _rhs_call(t + CX[s] * h, ytmp, K[row], S, u, phi)
+            calls += 1
+        for q in prange(n):
+            dy = ynew[q] - y[q]
+            Q[0, q] = dy
+            Q[1, q] = h * K[0, q] - dy
+            Q[2, q] = 2.0 * dy - h * (K[n_stages, q] + K[0, q])
+            for m in range(DD.shape[0]):
+                acc = 0.0
+                for r in range(DD.shape[1]):
+                    acc += DD[m, r] * K[r, q]
+                Q[3 + m, q] = h * acc
+    else:
+        nF = P.shape[1]
+        for q in prange(n):
+            for m in range(nF):
+                acc = 0.0
+                for r in range(n_stages + 1):
+                    acc += K[r, q] * P[r, m]
+                Q[m, q] = acc
+    return calls
+
+
+@_inline
+def _rk_dense(tg, t, t_new, y, ynew, out, C, F, W, tab):
+    """SciPy's dense output of the explicit pair at ``tg`` in ``(t, t_new]``."""
+    dop, A, B, CC, E, E3, E5, P, DD, AX, CX, n_stages, err_order = tab
+    K, Q = W
+    n = y.size
+    h = t_new - t
+    x = (tg - t) / h
+    if dop:
+        nF = DD.shape[0] + 3
+        for q in prange(n):
+            v = 0.0
+            for m in range(nF):
+                v += Q[nF - 1 - m, q]
+                if m % 2 == 0:
+                    v *= x
+                else:
+                    v *= 1.0 - x
+            out[q] = v + y[q]
+    else:
+        nF = P.shape[1]
+        for q in prange(n):
+            v = 0.0
+            p = 1.0
+            for m in range(nF):
+                p *= x
+                v += Q[m, q] * p
+            out[q] = h * v + y[q]
+
+
+@_inline
+def _rk_accepted(y, C, F, W, tab):
+    """FSAL: the last stage is f at the new point."""
+    K, Q = W
+    n_stages = tab[11]
+    for q in prange(y.size):
+        F[q] = K[n_stages, q]
+
+
+@_inline
+def _rk_finish(t, C, F, W, tab):
+    """Nothing beyond the driver's carry."""
+    return
+
+
+#: the explicit pairs' stepper (names ``_drive`` calls -> functions)
+RK_STEPPER = {
+    "_stepper_work": _rk_work,
+    "_stepper_start": _rk_start,
+    "_stepper_step": _rk_step,
+    "_stepper_dense_prepare": _rk_dense_prepare,
+    "_stepper_dense": _rk_dense,
+    "_stepper_accepted": _rk_accepted,
+    "_stepper_finish": _rk_finish,
+}
+
+integrate_carry = _twin(_drive, "integrate_carry", _jit, **RK_STEPPER)
 
 
 @_jit
@@ -780,11 +914,13 @@ def _window_rows(t_grid, window):
 _rhs_call_par = _twin(_rhs_call, "_rhs_call_par", _jit_parallel)
 _outputs_call_par = _twin(_outputs_call, "_outputs_call_par", _jit_parallel)
 _sample_par = _twin(_sample, "_sample_par", _jit, _outputs_call=_outputs_call_par)
+_rk_dense_prepare_par = _twin(
+    _rk_dense_prepare, "_rk_dense_prepare_par", _inline, _rhs_call=_rhs_call_par
+)
 integrate_carry_par = _twin(
-    integrate_carry,
+    _drive,
     "integrate_carry_par",
     _jit_parallel,
-    _rhs_call=_rhs_call_par,
-    _sample=_sample_par,
+    **{**RK_STEPPER, "_stepper_dense_prepare": _rk_dense_prepare_par, "_sample": _sample_par},
 )
 run_record_par = _twin(run_record, "run_record_par", _jit, integrate_carry=integrate_carry_par)

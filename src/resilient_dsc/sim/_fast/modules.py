@@ -50,11 +50,13 @@ _inline = numba.njit(cache=True, error_model="numpy", inline="always")
 
 def _twin(fn, name, jit, **callees):
     """``fn`` compiled again by ``jit`` under its own ``name`` (own cache entry), with the
-    jitted ``callees`` it names swapped for their twins: with ``_jit_parallel`` the ``prange``
-    loops over subsystems it inlines run on every core."""
-    env = dict(fn.py_func.__globals__)
+    jitted ``callees`` it names swapped for others: its parallel twin (with ``_jit_parallel``
+    the ``prange`` loops over subsystems it inlines run on every core), or a stepper of the
+    one step loop ``_drive``."""
+    py = getattr(fn, "py_func", fn)  # a jitted function or a plain one (the step loop)
+    env = dict(py.__globals__)
     env.update(callees)
-    twin = types.FunctionType(fn.py_func.__code__, env, name, fn.py_func.__defaults__)
+    twin = types.FunctionType(py.__code__, env, name, py.__defaults__)
     twin.__qualname__ = name
     return jit(twin)
 

@@ -3,9 +3,10 @@
 
 Like ``rosenbrock_src.py`` this file is *never imported*: :mod:`.modules` appends its text to
 the generated module after the driver and the Rosenbrock method, so it uses their
-``_rhs_call``, ``_first_bad``, ``_sample``, ``_save_carry``, ``new_record``,
-``initial_state``, ``finish_metrics``, ``_window_rows``, ``_lu_factor``/``_lu_solve``, the
-status codes ``ST_*`` and the carry slots ``C_*``.
+``_rhs_call``, ``_first_bad``, ``_lu_factor``/``_lu_solve``, the status codes ``ST_*`` and the
+carry slots ``C_*``. It is a *stepper* of the driver's one step loop ``_drive``
+(``lsoda_carry`` is ``_drive`` with the functions at the end), which samples the grid, keeps
+the counters and the carry and runs the budget and divergence checks for every integrator.
 
 Method: a port of ODEPACK's LSODA (Hindmarsh 1983; Petzold, SIAM J. Sci. Stat. Comput. 4
 (1983) 136-148) as SciPy runs it behind ``solve_ivp(method="LSODA")`` (its C translation
@@ -661,190 +662,169 @@ def _ms_stoda(C, yh, y, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1,
     return kflag, calls, rejected
 
 
-@_jit
-def lsoda_carry(S, t_grid, rec, C, Y, F, t_stop, rtol, atol, max_step, bound, max_nfev, tab, band):
-    """Integrate with LSODA from the carry ``(C, Y, F)`` until the first step that reaches
-    ``t_stop``; same contract as ``integrate_carry`` (see the module docstring).
+# LSODA as a stepper of the one step loop ``_drive`` (driver_src). ``tab = (sm1,)``: the Adams
+# stability bounds of orders 1..12 (:mod:`.multistep`); ``F`` holds the Nordsieck array and the
+# rest of LSODA's arrays (module docstring); the horizon is LSODA's ``tcrit`` (itask = 5).
 
-    ``tab = (sm1,)``: the Adams stability bounds of orders 1..12 (:mod:`.multistep`).
-    """
-    sm1 = tab[0]
-    n = Y.size
-    N = S.layout.shape[0]
-    u = np.zeros(N)
-    phi = np.zeros(N)
-    scratch = np.empty(n)
+
+@_inline
+def _lsoda_work(S, n, F, tab):
+    """Views of LSODA's arrays in the carry ``F``, the pivots, and the corrector's scratch."""
     o_yh, o_p, o_piv, o_ewt, o_savf, o_acor, o_elco, o_tesco, o_el, o_cm1, o_cm2 = _ms_layout(n)
     yh = F[o_yh:o_p].reshape((MS_COLS, n))
     P = F[o_p:o_piv].reshape((n, n))
-    ewt = F[o_ewt:o_savf]
-    savf = F[o_savf:o_acor]
-    acor = F[o_acor:o_elco]
-    elco = F[o_elco:o_tesco].reshape((12, 13))
-    tesco = F[o_tesco:o_el].reshape((12, 3))
-    el = F[o_el:o_cm1]
-    cm1 = F[o_cm1:o_cm2]
-    cm2 = F[o_cm2 : o_cm2 + 5]
+    pivf = F[o_piv:o_ewt]
     piv = np.zeros(n, dtype=np.int64)
     for i in range(n):
-        piv[i] = int(F[o_piv + i])
-    y = np.empty(n)
-    yprev = np.empty(n)
-    ytmp = np.empty(n)
-    bad = np.empty(3)
-    G = t_grid.size
-    t_end = t_grid[G - 1]
-    tcrit = t_end
-    t = C[C_T]
-    nfev = int(C[C_NFEV])
-    steps = int(C[C_STEPS])
-    rejected_steps = int(C[C_REJ])
-    filled = int(C[C_FILLED])
-    status = int(C[C_STATUS])
-    fidx = int(C[C_FIDX])
-    ftime = C[C_FTIME]
-    fval = C[C_FVAL]
-    for i in range(n):
-        y[i] = Y[i]
-    if C[C_STARTED] == 0.0:
-        C[C_STARTED] = 1.0
-        t = t_grid[0]
-        _sample(t, y, S, 0, rec, u, phi, scratch, band)
-        filled = 1
-        C[L_TN] = t
-        C[L_TSW] = t
-        C[L_METH] = 1.0
-        C[L_MITER] = 0.0
-        C[L_MAXORD] = 12.0
-        C[L_NQ] = 1.0
-        C[L_H] = 1.0
-        C[L_JSTART] = 0.0
-        C[L_HMXI] = 1.0 / max_step if math.isfinite(max_step) else 0.0
-        for i in range(n):
-            yh[0, i] = y[i]
-        if t_end > t:  # the initial derivative and LSODA's first step (block c)
-            _rhs_call(t, y, yh[1], S, u, phi)
-            nfev += 1
-            k = _first_bad(yh[1])
-            if k >= 0:
-                status, fidx, ftime, fval = ST_NONFINITE, k, t, yh[1, k]
-            for i in range(n):
-                ewt[i] = 1.0 / (rtol * abs(y[i]) + atol)
-            tdist = abs(t_end - t)
-            w0 = max(abs(t), abs(t_end))
-            if status == ST_OK and tdist < 2.0 * UROUND * w0:
-                status, ftime = ST_SMALL_STEP, t
-            tol = min(max(rtol, 100.0 * UROUND), 0.001)
-            sm = _ms_vmnorm(yh[1], ewt)
-            sm = 1.0 / (tol * w0 * w0) + tol * sm * sm
-            h0 = min(1.0 / math.sqrt(sm), tdist)
-            rh = abs(h0) * C[L_HMXI]
-            if rh > 1.0:
-                h0 = h0 / rh
-            C[L_H] = h0
-            for i in range(n):
-                yh[1, i] = h0 * yh[1, i]
-    elif status != ST_OK:
-        return
-    while t_end > t and status == ST_OK and t < t_stop:
-        if C[L_NST] > 0.0:  # itask = 5: never step past the horizon (block d)
-            tn = C[L_TN]
-            h = C[L_H]
-            tnext = tn + h * (1.0 + 4.0 * UROUND)
-            if (tnext - tcrit) * h > 0.0:
-                C[L_H] = (tcrit - tn) * (1.0 - 4.0 * UROUND)
-                if C[L_JSTART] >= 0.0:
-                    C[L_JSTART] = -2.0
-        for i in range(n):  # error weights from the current state (block e)
-            ewt[i] = 1.0 / (rtol * abs(yh[0, i]) + atol)
-        if UROUND * _ms_vmnorm(yh[0], ewt) > 0.01:
-            status, ftime = ST_TOO_ACCURATE, t
-            break
-        if C[L_TN] + C[L_H] == C[L_TN]:
-            status, ftime = ST_SMALL_STEP, t
-            break
-        for i in range(n):
-            yprev[i] = yh[0, i]
-        bad[0] = -1.0
-        kflag, calls, rej = _ms_stoda(
-            C, yh, y, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1, S, u, phi, bad
-        )
-        nfev += calls
-        rejected_steps += rej
-        if kflag == -9:
-            status, fidx, ftime, fval = ST_NONFINITE, int(bad[0]), bad[1], bad[2]
-            for i in range(n):
-                y[i] = yprev[i]
-            break
-        if kflag < 0:
-            status = ST_ERRTEST if kflag == -1 else ST_CONVERGENCE
-            ftime = C[L_TN]
-            for i in range(n):
-                y[i] = yh[0, i]
-            break
-        steps += 1
-        if C[L_METH] != C[L_MUSED]:  # a switch was made: complete it on the next step
-            C[L_TSW] = C[L_TN]
-            C[L_MAXORD] = 5.0 if C[L_METH] == 2.0 else 12.0
-            C[L_JSTART] = -1.0
-        tn = C[L_TN]
-        hit = abs(tn - tcrit) <= 100.0 * UROUND * (abs(tn) + abs(C[L_H]))
-        t_new = tcrit if hit else tn
-        for i in range(n):
-            y[i] = yh[0, i]
-        if max_nfev >= 0 and nfev > max_nfev:
-            status, ftime = ST_NFEV, t_new
-            t = t_new
-            break
-        hi = filled
-        while hi < G and t_grid[hi] <= t_new:
-            hi += 1
-        for g in range(filled, hi):  # the Nordsieck interpolant on the grid points
-            _ms_interp(t_grid[g], C, yh, ytmp)
-            _sample(t_grid[g], ytmp, S, g, rec, u, phi, scratch, band)
-        filled = hi
-        t = t_new
-        kmax = -1
-        big = -1.0
-        for q in range(n):
-            v = abs(y[q])
-            if math.isnan(v):
-                kmax = q
-                break
-            if v > big:
-                big = v
-                kmax = q
-        if not abs(y[kmax]) <= bound:
-            status = ST_DIVERGED if math.isfinite(y[kmax]) else ST_NONFINITE_STATE
-            fidx, ftime, fval = kmax, t, y[kmax]
-            break
-        if hit:
-            break
-    for i in range(n):
-        F[o_piv + i] = piv[i]
-    C[L_TREP] = t
-    _save_carry(
-        C,
-        Y,
-        y,
-        t,
-        abs(C[L_H]),
-        nfev,
-        steps,
-        rejected_steps,
-        filled,
-        status,
-        fidx,
-        ftime,
-        fval,
-        S,
-        rec,
-        u,
-        phi,
-        scratch,
-        band,
+        piv[i] = int(pivf[i])
+    return (
+        yh,
+        P,
+        pivf,
+        piv,
+        F[o_ewt:o_savf],
+        F[o_savf:o_acor],
+        F[o_acor:o_elco],
+        F[o_elco:o_tesco].reshape((12, 13)),
+        F[o_tesco:o_el].reshape((12, 3)),
+        F[o_el:o_cm1],
+        F[o_cm1:o_cm2],
+        F[o_cm2 : o_cm2 + 5],
+        np.empty(n),  # the corrector's iterate (stoda's y)
+        np.empty(3),  # a non-finite derivative: index, time, value
     )
 
+
+@_inline
+def _lsoda_start(t, t_end, y, ytmp, C, F, W, S, u, phi, rtol, atol, max_step, tab):
+    """LSODA's start (``lsoda`` block c): order 1 Adams, the initial derivative, first step."""
+    yh, P, pivf, piv, ewt, savf, acor, elco, tesco, el, cm1, cm2, ys, bad = W
+    n = y.size
+    calls = 0
+    status, fidx, ftime, fval = ST_OK, -1, math.nan, math.nan
+    C[L_TN] = t
+    C[L_TSW] = t
+    C[L_METH] = 1.0
+    C[L_MITER] = 0.0
+    C[L_MAXORD] = 12.0
+    C[L_NQ] = 1.0
+    C[L_H] = 1.0
+    C[L_JSTART] = 0.0
+    C[L_HMXI] = 1.0 / max_step if math.isfinite(max_step) else 0.0
+    for i in range(n):
+        yh[0, i] = y[i]
+    if t_end > t:
+        _rhs_call(t, y, yh[1], S, u, phi)
+        calls += 1
+        k = _first_bad(yh[1])
+        if k >= 0:
+            status, fidx, ftime, fval = ST_NONFINITE, k, t, yh[1, k]
+        for i in range(n):
+            ewt[i] = 1.0 / (rtol * abs(y[i]) + atol)
+        tdist = abs(t_end - t)
+        w0 = max(abs(t), abs(t_end))
+        if status == ST_OK and tdist < 2.0 * UROUND * w0:
+            status, ftime = ST_SMALL_STEP, t
+        tol = min(max(rtol, 100.0 * UROUND), 0.001)
+        sm = _ms_vmnorm(yh[1], ewt)
+        sm = 1.0 / (tol * w0 * w0) + tol * sm * sm
+        h0 = min(1.0 / math.sqrt(sm), tdist)
+        rh = abs(h0) * C[L_HMXI]
+        if rh > 1.0:
+            h0 = h0 / rh
+        C[L_H] = h0
+        for i in range(n):
+            yh[1, i] = h0 * yh[1, i]
+    return abs(C[L_H]), calls, status, fidx, ftime, fval
+
+
+@_inline
+def _lsoda_step(
+    t, t_end, y, ynew, ytmp, h_abs, nfev, max_nfev, C, F, W, S, u, phi, rtol, atol, max_step, tab
+):
+    """One LSODA step (``lsoda`` blocks d, e and ``stoda``), never past the horizon."""
+    yh, P, pivf, piv, ewt, savf, acor, elco, tesco, el, cm1, cm2, ys, bad = W
+    sm1 = tab[0]
+    n = y.size
+    tcrit = t_end
+    status, fidx, ftime, fval = ST_OK, -1, math.nan, math.nan
+    if C[L_NST] > 0.0:  # itask = 5: never step past the horizon (block d)
+        tn = C[L_TN]
+        h = C[L_H]
+        tnext = tn + h * (1.0 + 4.0 * UROUND)
+        if (tnext - tcrit) * h > 0.0:
+            C[L_H] = (tcrit - tn) * (1.0 - 4.0 * UROUND)
+            if C[L_JSTART] >= 0.0:
+                C[L_JSTART] = -2.0
+    for i in range(n):  # error weights from the current state (block e)
+        ewt[i] = 1.0 / (rtol * abs(yh[0, i]) + atol)
+    if UROUND * _ms_vmnorm(yh[0], ewt) > 0.01:
+        return t, abs(C[L_H]), 0, 0, ST_TOO_ACCURATE, fidx, t, fval
+    if C[L_TN] + C[L_H] == C[L_TN]:
+        return t, abs(C[L_H]), 0, 0, ST_SMALL_STEP, fidx, t, fval
+    bad[0] = -1.0
+    kflag, calls, rej = _ms_stoda(
+        C, yh, ys, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1, S, u, phi, bad
+    )
+    if kflag == -9:  # ``y`` is still the state at ``t``
+        status, fidx, ftime, fval = ST_NONFINITE, int(bad[0]), bad[1], bad[2]
+        return t, abs(C[L_H]), calls, rej, status, fidx, ftime, fval
+    if kflag < 0:
+        status = ST_ERRTEST if kflag == -1 else ST_CONVERGENCE
+        for i in range(n):
+            y[i] = yh[0, i]
+        return t, abs(C[L_H]), calls, rej, status, fidx, C[L_TN], fval
+    if C[L_METH] != C[L_MUSED]:  # a switch was made: complete it on the next step
+        C[L_TSW] = C[L_TN]
+        C[L_MAXORD] = 5.0 if C[L_METH] == 2.0 else 12.0
+        C[L_JSTART] = -1.0
+    tn = C[L_TN]
+    hit = abs(tn - tcrit) <= 100.0 * UROUND * (abs(tn) + abs(C[L_H]))
+    for i in range(n):
+        ynew[i] = yh[0, i]
+    return tcrit if hit else tn, abs(C[L_H]), calls, rej, status, fidx, ftime, fval
+
+
+@_inline
+def _lsoda_dense_prepare(t, t_new, y, ynew, ytmp, C, F, W, S, u, phi, tab):
+    """Nothing: the Nordsieck array is the dense output."""
+    return 0
+
+
+@_inline
+def _lsoda_dense(tg, t, t_new, y, ynew, out, C, F, W, tab):
+    """The Nordsieck interpolant at ``tg`` (``intdy``, k = 0)."""
+    _ms_interp(tg, C, W[0], out)
+
+
+@_inline
+def _lsoda_accepted(y, C, F, W, tab):
+    """Nothing: ``stoda`` has updated the Nordsieck array."""
+    return
+
+
+@_inline
+def _lsoda_finish(t, C, F, W, tab):
+    """The pivots back into ``F`` and the time reached."""
+    pivf = W[2]
+    piv = W[3]
+    for i in range(piv.size):
+        pivf[i] = piv[i]
+    C[L_TREP] = t
+
+
+#: the LSODA stepper of ``_drive``
+LSODA_STEPPER = {
+    "_stepper_work": _lsoda_work,
+    "_stepper_start": _lsoda_start,
+    "_stepper_step": _lsoda_step,
+    "_stepper_dense_prepare": _lsoda_dense_prepare,
+    "_stepper_dense": _lsoda_dense,
+    "_stepper_accepted": _lsoda_accepted,
+    "_stepper_finish": _lsoda_finish,
+}
+
+lsoda_carry = _twin(_drive, "lsoda_carry", _jit, **LSODA_STEPPER)
 
 # One whole run and the batch kernel: the driver's own ``run_record``/``run_batch`` compiled
 # again with the LSODA carry and stepper in place of the explicit ones (same arguments, results).

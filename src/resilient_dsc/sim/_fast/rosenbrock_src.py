@@ -3,8 +3,10 @@
 
 Like ``driver_src.py`` this file is *never imported*: :mod:`.modules` appends its text to the
 generated module after the driver, so it uses the driver's ``_rhs``/``_rhs_call``,
-``_first_bad``, ``_sample``, ``new_record``, ``initial_state``, ``finish_metrics``,
-``_window_rows``, the status codes ``ST_*`` and the carry slots ``C_*``.
+``_first_bad``, ``_first_step``, the status codes ``ST_*`` and the carry slots ``C_*``. It is a
+*stepper* of the driver's one step loop ``_drive`` (``rosenbrock_carry`` is ``_drive`` with
+the functions below), which samples the grid, keeps the counters and the carry and runs the
+budget and divergence checks for every integrator.
 
 Method: ROS34PW2 of Rang & Angermann (2005), 4 stages, order 3 with an embedded order-2
 solution, L-stable and a *W-method*: it keeps its order for any approximation W of the
@@ -131,266 +133,211 @@ def _lu_solve(M, piv, b):
         b[i] = acc / M[i, i]
 
 
-@_jit
-def rosenbrock_carry(
-    S, t_grid, rec, C, Y, F, t_stop, rtol, atol, max_step, bound, max_nfev, tab, band
-):
-    """Integrate with ROS34PW2 from the carry ``(C, Y, F)`` until the first accepted step
-    that reaches ``t_stop``; same contract as ``integrate_carry`` (see the module docstring).
+# ROS34PW2 as a stepper of the one step loop ``_drive`` (driver_src). ``tab = (A, CM, m, me,
+# a, g, gamma, error_order, jac_age)`` (:mod:`.rosenbrock`); ``F = [f (n), W (n n), df/dt (n)]``.
 
-    ``tab = (A, CM, m, me, a, g, gamma, error_order, jac_age)`` (:mod:`.rosenbrock`).
-    """
-    A, CM, mw, me, ai, gi, gamma, err_order, jac_age = tab
-    ns = mw.size
-    n = Y.size
-    N = S.layout.shape[0]
-    u = np.zeros(N)
-    phi = np.zeros(N)
-    scratch = np.empty(n)
+
+@_inline
+def _ros_work(S, n, F, tab):
+    """``f``, ``W``, ``df/dt`` (views of the carry), the LU and stage arrays."""
+    ns = tab[2].size
     f = F[:n]
-    W = F[n : n + n * n].reshape((n, n))
+    Wj = F[n : n + n * n].reshape((n, n))
     ft = F[n + n * n :]
     M = np.empty((n, n))
     piv = np.zeros(n, dtype=np.int64)
     U = np.empty((ns, n))
     K = np.empty(n)
     fnew = np.empty(n)
-    G = t_grid.size
-    y = Y.copy()
-    ynew = np.empty(n)
-    ytmp = np.empty(n)
-    t_end = t_grid[G - 1]
-    t = C[C_T]
-    h_abs = C[C_H]
-    nfev = int(C[C_NFEV])
-    steps = int(C[C_STEPS])
-    rejected_steps = int(C[C_REJ])
-    filled = int(C[C_FILLED])
-    status = int(C[C_STATUS])
-    fidx = int(C[C_FIDX])
-    ftime = C[C_FTIME]
-    fval = C[C_FVAL]
+    return f, Wj, ft, M, piv, U, K, fnew
+
+
+@_inline
+def _ros_start(t, t_end, y, ytmp, C, F, W, S, u, phi, rtol, atol, max_step, tab):
+    """f(t0, y0) and SciPy's initial step (as the explicit pairs)."""
+    f, Wj, ft, M, piv, U, K, fnew = W
+    return _first_step(t, t_end, y, f, K, ytmp, S, u, phi, rtol, atol, max_step, tab[7])
+
+
+@_inline
+def _ros_step(
+    t, t_end, y, ynew, ytmp, h_abs, nfev, max_nfev, C, F, W, S, u, phi, rtol, atol, max_step, tab
+):
+    """One accepted ROS34PW2 step; W (re)built when due (``C[C_JAGE] < 0``) and after a
+    rejected step; a non-finite stage is a rejected step until the step can shrink no more."""
+    A, CM, mw, me, ai, gi, gamma, err_order, jac_age = tab
+    f, Wj, ft, M, piv, U, K, fnew = W
+    ns = mw.size
+    n = y.size
+    exponent = -1.0 / (err_order + 1.0)
     age = int(C[C_JAGE])
     last_rejected = C[C_LASTREJ] != 0.0
-    exponent = -1.0 / (err_order + 1.0)
-    if C[C_STARTED] == 0.0:
-        C[C_STARTED] = 1.0
-        t = t_grid[0]
-        _sample(t, y, S, 0, rec, u, phi, scratch, band)
-        filled = 1
-        h_abs, calls, status, fidx, ftime, fval = _first_step(
-            t, t_end, y, f, K, ytmp, S, u, phi, rtol, atol, max_step, err_order
-        )
-        nfev += calls
-    elif status != ST_OK:
-        return
-    while t_end > t and status == ST_OK and t < t_stop:
-        if age < 0:  # (re)build W at the current point
-            nfev += _fd_jacobian(t, y, f, S, u, phi, W, ft, ytmp, K, rtol, atol)
-            age = 0
-        min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
-        if h_abs > max_step:
-            h_abs = max_step
-        elif h_abs < min_step:
-            h_abs = min_step
-        accepted = False
-        rejected = False
-        h = 0.0
-        t_new = t
-        bad_idx = -1
-        bad_t = t
-        bad_v = 0.0
-        while not accepted:
-            if h_abs < min_step:
-                if bad_idx >= 0:
-                    status, fidx, ftime, fval = ST_NONFINITE, bad_idx, bad_t, bad_v
+    calls = 0
+    rejected_steps = 0
+    status, fidx, ftime, fval = ST_OK, -1, math.nan, math.nan
+    if age < 0:  # (re)build W at the current point
+        calls += _fd_jacobian(t, y, f, S, u, phi, Wj, ft, ytmp, K, rtol, atol)
+        age = 0
+    min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+    if h_abs > max_step:
+        h_abs = max_step
+    elif h_abs < min_step:
+        h_abs = min_step
+    accepted = False
+    rejected = False
+    t_new = t
+    bad_idx = -1
+    bad_t = t
+    bad_v = 0.0
+    while not accepted:
+        if h_abs < min_step:
+            if bad_idx >= 0:
+                status, fidx, ftime, fval = ST_NONFINITE, bad_idx, bad_t, bad_v
+            else:
+                status, ftime = ST_SMALL_STEP, t
+            break
+        t_new = t + h_abs
+        if t_new > t_end:
+            t_new = t_end
+        h = t_new - t
+        h_abs = abs(h)
+        inv = 1.0 / (h * gamma)
+        for q in range(n):
+            for r in range(n):
+                M[q, r] = -Wj[q, r]
+            M[q, q] += inv
+        err = math.inf
+        if _lu_factor(M, piv):
+            ok = True
+            for i in range(ns):
+                if i == 0:
+                    for q in range(n):
+                        K[q] = f[q]
                 else:
-                    status, ftime = ST_SMALL_STEP, t
-                break
-            t_new = t + h_abs
-            if t_new > t_end:
-                t_new = t_end
-            h = t_new - t
-            h_abs = abs(h)
-            inv = 1.0 / (h * gamma)
-            for q in range(n):
-                for r in range(n):
-                    M[q, r] = -W[q, r]
-                M[q, q] += inv
-            err = math.inf
-            if _lu_factor(M, piv):
-                ok = True
-                for i in range(ns):
-                    if i == 0:
-                        for q in range(n):
-                            K[q] = f[q]
-                    else:
-                        for q in range(n):
-                            acc = 0.0
-                            for j in range(i):
-                                acc += A[i, j] * U[j, q]
-                            ytmp[q] = y[q] + acc
-                        ts = t + ai[i] * h
-                        _rhs(ts, ytmp, K, S, u, phi)  # the one inlined call site
-                        nfev += 1
-                        bad = _first_bad(K)
-                        if bad >= 0:
-                            bad_idx, bad_t, bad_v = bad, ts, K[bad]
-                            ok = False
-                            break
                     for q in range(n):
                         acc = 0.0
                         for j in range(i):
-                            acc += CM[i, j] * U[j, q]
-                        U[i, q] = K[q] + acc / h + gi[i] * h * ft[q]
-                    _lu_solve(M, piv, U[i])
-                if ok:
-                    acc2 = 0.0
-                    for q in range(n):
-                        a1 = 0.0
-                        e1 = 0.0
-                        for i in range(ns):
-                            a1 += mw[i] * U[i, q]
-                            e1 += me[i] * U[i, q]
-                        ynew[q] = y[q] + a1
-                        sc = atol + max(abs(y[q]), abs(ynew[q])) * rtol
-                        acc2 += (e1 / sc) ** 2
-                    err = math.sqrt(acc2 / n)
-                    if err <= 1.0:  # f at the new point: the dense output and next stage 1
-                        _rhs_call(t_new, ynew, fnew, S, u, phi)
-                        nfev += 1
-                        bad = _first_bad(fnew)
-                        if bad >= 0:
-                            bad_idx, bad_t, bad_v = bad, t_new, fnew[bad]
-                            err = math.inf
-            if not math.isfinite(err):
-                err = 1e10
-            if err <= 1.0:
-                if err == 0.0:
-                    factor = ROS_MAX_FACTOR
-                else:
-                    factor = min(ROS_MAX_FACTOR, ROS_SAFETY * err**exponent)
-                if rejected or last_rejected:
-                    factor = min(1.0, factor)
-                h_abs *= factor
-                accepted = True
+                            acc += A[i, j] * U[j, q]
+                        ytmp[q] = y[q] + acc
+                    ts = t + ai[i] * h
+                    _rhs(ts, ytmp, K, S, u, phi)  # the one inlined call site
+                    calls += 1
+                    bad = _first_bad(K)
+                    if bad >= 0:
+                        bad_idx, bad_t, bad_v = bad, ts, K[bad]
+                        ok = False
+                        break
+                for q in range(n):
+                    acc = 0.0
+                    for j in range(i):
+                        acc += CM[i, j] * U[j, q]
+                    U[i, q] = K[q] + acc / h + gi[i] * h * ft[q]
+                _lu_solve(M, piv, U[i])
+            if ok:
+                acc2 = 0.0
+                for q in range(n):
+                    a1 = 0.0
+                    e1 = 0.0
+                    for i in range(ns):
+                        a1 += mw[i] * U[i, q]
+                        e1 += me[i] * U[i, q]
+                    ynew[q] = y[q] + a1
+                    sc = atol + max(abs(y[q]), abs(ynew[q])) * rtol
+                    acc2 += (e1 / sc) ** 2
+                err = math.sqrt(acc2 / n)
+                if err <= 1.0:  # f at the new point: the dense output and next stage 1
+                    _rhs_call(t_new, ynew, fnew, S, u, phi)
+                    calls += 1
+                    bad = _first_bad(fnew)
+                    if bad >= 0:
+                        bad_idx, bad_t, bad_v = bad, t_new, fnew[bad]
+                        err = math.inf
+        if not math.isfinite(err):
+            err = 1e10
+        if err <= 1.0:
+            if err == 0.0:
+                factor = ROS_MAX_FACTOR
             else:
-                h_abs *= max(ROS_MIN_FACTOR, ROS_SAFETY * err**exponent)
-                rejected = True
-                rejected_steps += 1
-                if age > 0:  # W older than this point: rebuild it here
-                    nfev += _fd_jacobian(t, y, f, S, u, phi, W, ft, ytmp, K, rtol, atol)
-                    age = 0
-            if max_nfev >= 0 and nfev > max_nfev and not accepted:
-                status, ftime = ST_NFEV, t
-                break
-        if status != ST_OK:
+                factor = min(ROS_MAX_FACTOR, ROS_SAFETY * err**exponent)
+            if rejected or last_rejected:
+                factor = min(1.0, factor)
+            h_abs *= factor
+            accepted = True
+        else:
+            h_abs *= max(ROS_MIN_FACTOR, ROS_SAFETY * err**exponent)
+            rejected = True
+            rejected_steps += 1
+            if age > 0:  # W older than this point: rebuild it here
+                calls += _fd_jacobian(t, y, f, S, u, phi, Wj, ft, ytmp, K, rtol, atol)
+                age = 0
+        if max_nfev >= 0 and nfev + calls > max_nfev and not accepted:
+            status, ftime = ST_NFEV, t
             break
-        last_rejected = rejected
-        steps += 1
-        if max_nfev >= 0 and nfev > max_nfev:
-            status, ftime = ST_NFEV, t_new
-            t = t_new
-            y, ynew = ynew, y
-            break
-        hi = filled
-        while hi < G and t_grid[hi] <= t_new:
-            hi += 1
-        for g in range(filled, hi):  # cubic Hermite on the grid points of (t, t_new]
-            x = (t_grid[g] - t) / h
-            xm = 1.0 - x
-            h00 = (1.0 + 2.0 * x) * xm * xm
-            h10 = x * xm * xm * h
-            h01 = x * x * (3.0 - 2.0 * x)
-            h11 = -x * x * xm * h
-            for q in range(n):
-                ytmp[q] = h00 * y[q] + h10 * f[q] + h01 * ynew[q] + h11 * fnew[q]
-            _sample(t_grid[g], ytmp, S, g, rec, u, phi, scratch, band)
-        filled = hi
-        kmax = -1
-        big = -1.0
-        for q in range(n):
-            v = abs(ynew[q])
-            if math.isnan(v):
-                kmax = q
-                break
-            if v > big:
-                big = v
-                kmax = q
-        t = t_new
-        y, ynew = ynew, y
-        for q in range(n):
-            f[q] = fnew[q]
-        if not abs(y[kmax]) <= bound:
-            status = ST_DIVERGED if math.isfinite(y[kmax]) else ST_NONFINITE_STATE
-            fidx, ftime, fval = kmax, t, y[kmax]
-            break
-        age += 1
-        if age >= jac_age:
-            age = -1  # rebuilt at the start of the next step
-        if t >= t_end:
-            break
-    _save_carry(
-        C,
-        Y,
-        y,
-        t,
-        h_abs,
-        nfev,
-        steps,
-        rejected_steps,
-        filled,
-        status,
-        fidx,
-        ftime,
-        fval,
-        S,
-        rec,
-        u,
-        phi,
-        scratch,
-        band,
-    )
+    if status == ST_OK:
+        C[C_LASTREJ] = 1.0 if rejected else 0.0
     C[C_JAGE] = age
-    C[C_LASTREJ] = 1.0 if last_rejected else 0.0
+    return t_new, h_abs, calls, rejected_steps, status, fidx, ftime, fval
 
 
-@_jit
-def run_record_rosenbrock(S, x0, t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band):
-    """``run_record`` with ROS34PW2: one whole run into ``rec``; returns ``(C, Y)``."""
-    C, Y, F = new_carry_rosenbrock(initial_state(S, x0, t_grid[0]))
-    rosenbrock_carry(
-        S, t_grid, rec, C, Y, F, math.inf, rtol, atol, max_step, bound, max_nfev, tab, band
-    )
-    return C, Y
+@_inline
+def _ros_dense_prepare(t, t_new, y, ynew, ytmp, C, F, W, S, u, phi, tab):
+    """Nothing: the cubic Hermite needs only both ends of the step."""
+    return 0
 
 
-@_jit_parallel
-def run_batch_rosenbrock(
-    S, x0s, CPs, PHs, t_grid, rtol, atol, max_step, bound, max_nfev, tab, band, window
-):
-    """``run_batch`` with ROS34PW2 (same arguments and results)."""
-    R = x0s.shape[0]
-    si = S.layout
-    N = si.shape[0]
-    metrics = np.empty((R, N, 5))
-    info = np.empty((R, 7))
-    none = np.empty(0, dtype=np.int64)
-    G = t_grid.size
-    ring = _window_rows(t_grid, window)
-    for r in prange(R):
-        Sr = _run_system(S, CPs[r], PHs[r])
-        rec = new_record(G, 0, none, none, none, none, N, ring)
-        C, Y = run_record_rosenbrock(
-            Sr, x0s[r], t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band
-        )
-        status = int(C[C_STATUS])
-        finish_metrics(rec, int(C[C_ROWS]), status == ST_OK, Y, si, window, metrics[r])
-        info[r, 0] = status
-        info[r, 1] = C[C_FIDX]
-        info[r, 2] = C[C_FTIME]
-        info[r, 3] = C[C_FVAL]
-        info[r, 4] = C[C_NFEV]
-        info[r, 5] = C[C_STEPS]
-        info[r, 6] = C[C_REJ]
-    return metrics, info
+@_inline
+def _ros_dense(tg, t, t_new, y, ynew, out, C, F, W, tab):
+    """Cubic Hermite of (y, f) at both ends of the step, at ``tg``."""
+    f, Wj, ft, M, piv, U, K, fnew = W
+    h = t_new - t
+    x = (tg - t) / h
+    xm = 1.0 - x
+    h00 = (1.0 + 2.0 * x) * xm * xm
+    h10 = x * xm * xm * h
+    h01 = x * x * (3.0 - 2.0 * x)
+    h11 = -x * x * xm * h
+    for q in range(y.size):
+        out[q] = h00 * y[q] + h10 * f[q] + h01 * ynew[q] + h11 * fnew[q]
+
+
+@_inline
+def _ros_accepted(y, C, F, W, tab):
+    """f at the new point becomes the next step's first stage; W ages by one step."""
+    f, Wj, ft, M, piv, U, K, fnew = W
+    for q in range(y.size):
+        f[q] = fnew[q]
+    age = C[C_JAGE] + 1.0
+    C[C_JAGE] = -1.0 if age >= tab[8] else age  # rebuilt at the start of the next step
+
+
+@_inline
+def _ros_finish(t, C, F, W, tab):
+    """Nothing: the Jacobian's age and the last rejection are already in ``C``."""
+    return
+
+
+#: the ROS34PW2 stepper of ``_drive``
+ROS_STEPPER = {
+    "_stepper_work": _ros_work,
+    "_stepper_start": _ros_start,
+    "_stepper_step": _ros_step,
+    "_stepper_dense_prepare": _ros_dense_prepare,
+    "_stepper_dense": _ros_dense,
+    "_stepper_accepted": _ros_accepted,
+    "_stepper_finish": _ros_finish,
+}
+
+rosenbrock_carry = _twin(_drive, "rosenbrock_carry", _jit, **ROS_STEPPER)
+
+# One whole run and the batch kernel: the driver's own ``run_record``/``run_batch`` compiled
+# again with the Rosenbrock carry and stepper (same arguments and results).
+run_record_rosenbrock = _twin(
+    run_record,
+    "run_record_rosenbrock",
+    _jit,
+    new_carry=new_carry_rosenbrock,
+    integrate_carry=rosenbrock_carry,
+)
+run_batch_rosenbrock = _twin(
+    run_batch, "run_batch_rosenbrock", _jit_parallel, run_record=run_record_rosenbrock
+)
