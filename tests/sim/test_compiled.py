@@ -484,3 +484,31 @@ def test_one_call_entry_point_keeps_its_contract(example2):
     full = simulate(example2, horizon=2.0, output_step=0.01, backend="compiled", **BASE)
     assert rows == grid.size and out[4] == 0 and out[8] == full.stats["nfev"]
     assert np.array_equal(Xs[:rows, 0], full["x1_1"]) and np.array_equal(U[:rows, 2], full["u3"])
+
+
+def test_every_integrator_is_a_stepper_of_the_one_step_loop():
+    """The explicit pairs, ROS34PW2 and LSODA run the same loop code (sampling, counters,
+    carry, budget and divergence checks), each with its own stepper swapped in."""
+    from resilient_dsc.sim._fast.modules import engine_module
+
+    mod = engine_module()
+    loops = [mod.integrate_carry, mod.integrate_carry_par, mod.rosenbrock_carry, mod.lsoda_carry]
+    assert {fn.py_func.__code__ for fn in loops} == {mod._drive.__code__}
+    steps = {fn.py_func.__globals__["_stepper_step"] for fn in loops}
+    assert len(steps) == 3
+
+
+@pytest.mark.parametrize("method", ["RK45", "DOP853", "ROS34PW2", "LSODA"])
+def test_the_shared_checks_end_every_method_alike(example2, method):
+    """Divergence and the RHS budget: one failure report, whatever the stepper."""
+    ref_method = "Radau" if method == "ROS34PW2" else method  # a stiff method of SciPy's
+    ref = simulate(example2, backend="reference", method=ref_method, divergence_bound=1.2)
+    fast = simulate(example2, backend="compiled", method=method, divergence_bound=1.2)
+    assert fast.status == ref.status == "diverged"
+    assert fast.failure["signal"] == ref.failure["signal"]
+    assert fast.failure["time"] == pytest.approx(ref.failure["time"], abs=0.05)
+    assert "divergence bound 1.2" in fast.message
+    assert fast.t[-1] == fast.failure["time"] and abs(fast[fast.failure["signal"]][-1]) > 1.2
+    budget = simulate(example2, backend="compiled", method=method, max_nfev=300)
+    assert budget.status == "failed" and "max_nfev = 300" in budget.message
+    assert 300 < budget.stats["nfev"] < 400  # ends with the step that overran it
