@@ -23,6 +23,9 @@ arrays (see :mod:`.system`)::
     S.hold (N + 1,): ``hold[0] = 0`` continuous-time controllers; ``hold[0] = 1`` the
             sampled-data hold: u_i = ``hold[1 + i]`` (already saturated) and the controller
             states stay constant (zero derivative) between samples
+    S.jac_col_ptr, S.jac_col_rows, S.jac_colour_ptr, S.jac_colour_cols: the Jacobian's
+            structural pattern (rows per column) and its column colouring (.sparsity), read
+            by the coloured finite differences of the stiff methods
 
 Integrator: SciPy's explicit Runge-Kutta pairs (RK23, RK45, DOP853) with SciPy's semantics
 (``select_initial_step``, RMS error norm with ``scale = atol + max(|y|, |y_new|) rtol``,
@@ -53,6 +56,10 @@ def _run_system(S, cp, ph):
         S.u_max,
         S.hold,
         np.empty(S.stack.size),  # each run of a batch evaluates the plant on its own stack
+        S.jac_col_ptr,
+        S.jac_col_rows,
+        S.jac_colour_ptr,
+        S.jac_colour_cols,
     )
 
 

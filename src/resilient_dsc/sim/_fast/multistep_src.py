@@ -10,15 +10,17 @@ status codes ``ST_*`` and the carry slots ``C_*``.
 Method: a port of ODEPACK's LSODA (Hindmarsh 1983; Petzold, SIAM J. Sci. Stat. Comput. 4
 (1983) 136-148) as SciPy runs it behind ``solve_ivp(method="LSODA")`` (its C translation
 ``scipy/integrate/src/lsoda.c``): scalar tolerances, ``jt = 2`` (full finite-difference
-Jacobian, ``n`` calls, reused over steps), ``itask = 5`` (one step at a time, never past the
-horizon), no ``hmin``, ``hmax = max_step``. The state is the Nordsieck array ``yh`` of
-``h^j y^(j) / j!``; the nonstiff method is the variable-order Adams family (orders 1..12,
-predictor-corrector with functional iteration), the stiff one BDF (orders 1..5, chord Newton
-iteration with the dense LU of ``I - h el0 J``). Every 20 steps the step size each method
-could have taken is estimated (the Lipschitz estimate of the Adams corrector against its
-stability region, the Jacobian norm for BDF) and the method switched when the other one's
-step is at least ``ratio = 5`` times larger (BDF -> Adams: not smaller). The error norm is
-LSODA's weighted max norm with ``ewt = rtol |y| + atol`` refreshed before every step.
+Jacobian, reused over steps; its columns coloured by the loop's structure, one call per
+colour instead of ``n``, the same matrix bit for bit: :func:`_ms_prja`), ``itask = 5`` (one
+step at a time, never past the horizon), no ``hmin``, ``hmax = max_step``. The state is the
+Nordsieck array ``yh`` of ``h^j y^(j) / j!``; the nonstiff method is the variable-order
+Adams family (orders 1..12, predictor-corrector with functional iteration), the stiff one
+BDF (orders 1..5, chord Newton iteration with the dense LU of ``I - h el0 J``). Every 20
+steps the step size each method could have taken is estimated (the Lipschitz estimate of the
+Adams corrector against its stability region, the Jacobian norm for BDF) and the method
+switched when the other one's step is at least ``ratio = 5`` times larger (BDF -> Adams: not
+smaller). The error norm is LSODA's weighted max norm with ``ewt = rtol |y| + atol``
+refreshed before every step.
 
 Contracts of the engine: the grid is sampled with the Nordsieck interpolant (``intdy``,
 k = 0) on the grid points of each step; the checks follow the reference path's order
@@ -249,9 +251,16 @@ def _ms_interp(t, C, yh, out):
 
 @_jit
 def _ms_prja(C, y, ewt, ftem, savf, P, piv, S, u, phi, bad):
-    """``P = I - h el0 J`` with ``J`` by forward differences at the predicted ``y`` (``n``
-    calls, LSODA's increments), its norm into ``C[L_PDNORM]`` and its LU; returns ``(RHS
-    calls, singular)``. A non-finite column ends with ``bad = [index, time, value]``."""
+    """``P = I - h el0 J`` with ``J`` by forward differences at the predicted ``y`` (LSODA's
+    increments), its norm into ``C[L_PDNORM]`` and its LU; returns ``(RHS calls, singular)``.
+
+    Coloured (``S.jac_*``, see :mod:`.sparsity`): the columns of one colour reach no common
+    row, so they are perturbed together, each by its own increment, one call per colour;
+    column ``j`` takes its pattern's rows and, elsewhere, the ``0 * fac`` the column-by-column
+    difference gives there. Every row sees the inputs of its column's own call, so ``P`` is
+    that of ``n`` one-column calls bit for bit. A non-finite column ends with ``bad = [index,
+    time, value]``: the entry the column-by-column difference reports (the first non-finite
+    row of the lowest non-finite column; colours holding a lower column are still tried)."""
     n = y.size
     C[L_NJE] += 1.0
     tn = C[L_TN]
@@ -261,19 +270,47 @@ def _ms_prja(C, y, ewt, ftem, savf, P, piv, S, u, phi, bad):
     if r0 == 0.0:
         r0 = 1.0
     srur = math.sqrt(UROUND)
-    for j in range(n):
-        yj = y[j]
-        r = max(srur * abs(yj), r0 / ewt[j])
-        y[j] = y[j] + r
-        fac = -hl0 / r
+    cptr = S.jac_colour_ptr
+    ccol = S.jac_colour_cols
+    rptr = S.jac_col_ptr
+    rows = S.jac_col_rows
+    y0 = y.copy()
+    calls = 0
+    bad_col = n  # the lowest non-finite column so far (n: none)
+    for c in range(cptr.size - 1):
+        if ccol[cptr[c]] >= bad_col:
+            continue  # columns ascending: none here could be reported
+        for q in range(cptr[c], cptr[c + 1]):
+            j = ccol[q]
+            y[j] = y[j] + max(srur * abs(y0[j]), r0 / ewt[j])
         _rhs_call(tn, y, ftem, S, u, phi)
+        calls += 1
+        for q in range(cptr[c], cptr[c + 1]):
+            y[ccol[q]] = y0[ccol[q]]
         k = _first_bad(ftem)
         if k >= 0:
-            bad[0], bad[1], bad[2] = k, tn, ftem[k]
-            return j + 1, False
-        for i in range(n):
-            P[i, j] = (ftem[i] - savf[i]) * fac
-        y[j] = yj
+            for q in range(cptr[c], cptr[c + 1]):
+                j = ccol[q]
+                for p in range(rptr[j], rptr[j + 1]):
+                    i = rows[p]
+                    if j < bad_col and not math.isfinite(ftem[i]):
+                        bad_col = j
+                        bad[0], bad[1], bad[2] = i, tn, ftem[i]
+            if ccol[cptr[c]] < bad_col:  # outside every pattern (cannot be): still report
+                bad_col = ccol[cptr[c]]
+                bad[0], bad[1], bad[2] = k, tn, ftem[k]
+            continue
+        for q in range(cptr[c], cptr[c + 1]):
+            j = ccol[q]
+            fac = -hl0 / max(srur * abs(y0[j]), r0 / ewt[j])
+            zero = 0.0 * fac  # (f_i - f_i) * fac: a row the column does not reach
+            for i in range(n):
+                P[i, j] = zero
+            for p in range(rptr[j], rptr[j + 1]):
+                i = rows[p]
+                P[i, j] = (ftem[i] - savf[i]) * fac
+    if bad_col < n:
+        return calls, False
     an = 0.0  # fnorm: the matrix norm consistent with the weighted max norm
     for i in range(n):
         acc = 0.0
@@ -283,7 +320,7 @@ def _ms_prja(C, y, ewt, ftem, savf, P, piv, S, u, phi, bad):
     C[L_PDNORM] = an / abs(hl0)
     for i in range(n):
         P[i, i] += 1.0
-    return n, not _lu_factor(P, piv)
+    return calls, not _lu_factor(P, piv)
 
 
 @_jit

@@ -8,7 +8,8 @@ generated module after the driver, so it uses the driver's ``_rhs``/``_rhs_call`
 
 Method: ROS34PW2 of Rang & Angermann (2005), 4 stages, order 3 with an embedded order-2
 solution, L-stable and a *W-method*: it keeps its order for any approximation W of the
-Jacobian, so a finite-difference Jacobian is computed column by column and reused over
+Jacobian, so a finite-difference Jacobian (its columns coloured by the loop's structure: one
+call per colour, the matrix of one call per column bit for bit) is computed and reused over
 several steps (refreshed every ``jac_age`` accepted steps and after a rejected step). The
 stages are solved with one dense LU of ``I / (h gamma) - W`` per step attempt (partial
 pivoting), in the transformed form of Hairer & Wanner (IV.7, no products with W):
@@ -52,31 +53,45 @@ def new_carry_rosenbrock(X0):
 
 @_jit
 def _fd_jacobian(t, y, f0, S, u, phi, W, ft, ytmp, col, rtol, atol):
-    """W = df/dy by forward differences, column by column, and df/dt; returns RHS calls.
+    """W = df/dy by forward differences and df/dt; returns RHS calls (colours + 1).
 
-    Non-finite entries (a perturbation across a singularity) are set to 0: a W-method keeps
-    its order for any W, the error control sees the rest.
+    Coloured (``S.jac_*``, see :mod:`.sparsity`): the columns of one colour reach no common
+    row and are perturbed together, each by its own increment, one call per colour; column
+    ``j`` takes the rows of its pattern, 0 elsewhere (what ``(f_i - f_i) / d`` gives there):
+    W is that of one call per column bit for bit. Non-finite entries (a perturbation across
+    a singularity) are set to 0: a W-method keeps its order for any W, the error control
+    sees the rest.
     """
     n = y.size
     sq = 1.4901161193847656e-08  # sqrt(machine epsilon)
     floor = max(atol / rtol, 1e-5)
+    cptr = S.jac_colour_ptr
+    ccol = S.jac_colour_cols
+    rptr = S.jac_col_ptr
+    rows = S.jac_col_rows
     for q in range(n):
         ytmp[q] = y[q]
-    for j in range(n):
-        yj = y[j]
-        ytmp[j] = yj + sq * max(abs(yj), floor)
-        d = ytmp[j] - yj
+        for j in range(n):
+            W[q, j] = 0.0
+    for c in range(cptr.size - 1):
+        for k in range(cptr[c], cptr[c + 1]):
+            j = ccol[k]
+            ytmp[j] = y[j] + sq * max(abs(y[j]), floor)
         _rhs_call(t, ytmp, col, S, u, phi)
-        ytmp[j] = yj
-        for q in range(n):
-            v = (col[q] - f0[q]) / d
-            W[q, j] = v if math.isfinite(v) else 0.0
+        for k in range(cptr[c], cptr[c + 1]):
+            j = ccol[k]
+            d = ytmp[j] - y[j]
+            ytmp[j] = y[j]
+            for p in range(rptr[j], rptr[j + 1]):
+                q = rows[p]
+                v = (col[q] - f0[q]) / d
+                W[q, j] = v if math.isfinite(v) else 0.0
     dt = sq * max(abs(t), 1.0)
     _rhs_call(t + dt, y, col, S, u, phi)
     for q in range(n):
         v = (col[q] - f0[q]) / dt
         ft[q] = v if math.isfinite(v) else 0.0
-    return n + 1
+    return cptr.size
 
 
 @_jit

@@ -21,6 +21,7 @@ from ...model.plant import Plant
 from .codegen import PlantTables
 from .multistep import MULTISTEP_METHODS, multistep_tableau
 from .rosenbrock import ROSENBROCK_METHODS, rosenbrock_tableau
+from .sparsity import jacobian_colouring
 
 KIND_DSC, KIND_DOMINATION = 0, 1
 
@@ -99,6 +100,12 @@ class System(NamedTuple):
     u_max: np.ndarray  #: (N,) actuator limits (inf: none)
     hold: np.ndarray  #: (N + 1,) sampled-data hold: [on, u_1..u_N]
     stack: np.ndarray  #: scratch of the plant evaluator (not shared between runs)
+    #: the coloured finite-difference Jacobian of the stiff methods (.sparsity): per column
+    #: its rows (CSC pointer and rows), per colour its columns (pointer and columns)
+    jac_col_ptr: np.ndarray
+    jac_col_rows: np.ndarray
+    jac_colour_ptr: np.ndarray
+    jac_colour_cols: np.ndarray
 
 
 def system_tuple(
@@ -112,13 +119,30 @@ def system_tuple(
 ) -> System:
     """The engine's ``S``: plant tables, structure, gains, sensitivity overrides ``ph`` (N, 4),
     actuator limits ``umax`` (N,) and the sampled-data hold ``hold`` (N + 1,; default zeros:
-    continuous-time controllers)."""
+    continuous-time controllers); the Jacobian's pattern and colouring from the psi tables
+    and the layout (:func:`.sparsity.jacobian_colouring`)."""
     ph = np.ascontiguousarray(ph, dtype=np.float64).reshape(-1, 4)
     umax = np.ascontiguousarray(umax, dtype=np.float64)
     hold = np.zeros(umax.size + 1) if hold is None else np.ascontiguousarray(hold, np.float64)
     stack = np.empty(max(psi.stack_size, phi.stack_size))
+    jac = jacobian_colouring(psi, lay.sysint, lay.n_states)
     return System(
-        psi.it, psi.ft, psi.meta, phi.it, phi.ft, phi.meta, lay.sysint, cp, ph, umax, hold, stack
+        psi.it,
+        psi.ft,
+        psi.meta,
+        phi.it,
+        phi.ft,
+        phi.meta,
+        lay.sysint,
+        cp,
+        ph,
+        umax,
+        hold,
+        stack,
+        jac.col_ptr,
+        jac.col_rows,
+        jac.colour_ptr,
+        jac.colour_cols,
     )
 
 
