@@ -25,6 +25,10 @@ import pytest
 from resilient_dsc import simulate, simulate_batch
 from resilient_dsc.cli import main as cli
 from resilient_dsc.scenarios import load_scenario, scenario_from_dict
+from resilient_dsc.sim._fast.codegen import psi_groups, tables
+from resilient_dsc.sim._fast.sparsity import jacobian_colouring
+from resilient_dsc.sim._fast.system import layout
+from resilient_dsc.sim.simulate import resolve_gains
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 ROOT = Path(__file__).resolve().parents[2]
@@ -43,16 +47,30 @@ def max_diff(a, b, names, t_from: float = 0.0) -> float:
     return max(float(np.max(np.abs(a[n][keep] - b[n][keep]))) for n in names)
 
 
+def colours(scenario) -> tuple[int, int]:
+    """``(states, colours)`` of the loop's coloured finite-difference Jacobian."""
+    lay = layout(scenario.plant, resolve_gains(scenario, None))
+    jac = jacobian_colouring(tables(psi_groups(scenario.plant)), lay.sysint, lay.n_states)
+    return lay.n_states, jac.n_colours
+
+
 def agreement(scenario, t_from: float = 0.0, tight_backend: str = "reference", **kw) -> dict:
     """Compiled LSODA, SciPy's LSODA and a tight DOP853 run at rtol 1e-6 / atol 1e-9: the RHS
-    calls and each one's plant-state error against the tight run (printed: ``pytest -s``)."""
+    calls and each one's plant-state error against the tight run (printed: ``pytest -s``).
+
+    SciPy's LSODA spends ``n`` calls per Jacobian, ours one per colour (the same matrix):
+    ``nfev_scipy_coloured`` is SciPy's count less ``jacobians * (n - colours)`` with our
+    Jacobian count (SciPy does not report its own), what SciPy would spend coloured."""
     ours = simulate(scenario, **LSODA, **TOL, **kw)
     scipy = simulate(scenario, backend="reference", method="LSODA", **TOL, **kw)
     tight = simulate(scenario, backend=tight_backend, **TIGHT, **kw)
     names = plant_states(tight)
+    n, n_col = colours(scenario)
     out = {
         "nfev": ours.stats["nfev"],
         "nfev_scipy": scipy.stats["nfev"],
+        "nfev_scipy_coloured": scipy.stats["nfev"] - ours.stats["jacobians"] * (n - n_col),
+        "jacobians": ours.stats["jacobians"],
         "steps": ours.stats["steps"],
         "steps_scipy": scipy.stats["steps"],
         "error": max_diff(ours, tight, names, t_from),
@@ -65,8 +83,8 @@ def agreement(scenario, t_from: float = 0.0, tight_backend: str = "reference", *
 
 def assert_agrees(a: dict, calls: float = 0.1, factor: float = 3.0) -> None:
     assert a["status"] == ("ok", "ok")
-    assert abs(a["nfev"] - a["nfev_scipy"]) <= calls * a["nfev_scipy"]
     assert abs(a["steps"] - a["steps_scipy"]) <= calls * a["steps_scipy"]
+    assert abs(a["nfev"] - a["nfev_scipy_coloured"]) <= calls * a["nfev_scipy"]
     # same method, same tolerance: errors of the same size (rounding moves the steps)
     assert a["error"] <= factor * a["error_scipy"] + 1e-9
     assert a["error_scipy"] <= factor * a["error"] + 1e-9
@@ -88,9 +106,12 @@ def stable():
 
 @pytest.mark.parametrize("max_step", [math.inf, 0.05])
 def test_small_plant_agrees_with_scipy_lsoda(stable, max_step):
-    """Measured: the same 714 calls and 349 steps as SciPy's LSODA (error 5.6e-7)."""
+    """Measured: the same 349 steps as SciPy's LSODA (error 5.6e-7) and exactly SciPy's 714
+    calls less the colouring's savings (681: 11 Jacobians, 8 states in 5 colours)."""
     a = agreement(stable, horizon=10.0, max_step=max_step)
     assert_agrees(a, calls=0.02)
+    if a["steps"] == a["steps_scipy"]:
+        assert a["nfev"] == a["nfev_scipy_coloured"]
     assert a["error"] < 1e-5
 
 
@@ -204,4 +225,5 @@ def test_stats_report_jacobians_and_switches():
     assert (mod.L_NJE, mod.L_NSWITCH) == (CARRY_JACOBIANS, CARRY_SWITCHES)
     r = simulate("example2", backend="compiled", method="LSODA", horizon=4.0, rtol=1e-6, atol=1e-9)
     assert r.ok and r.stats["jacobians"] >= 1 and r.stats["switches"] >= 1
-    assert r.stats["nfev"] > r.stats["jacobians"] * 19  # each Jacobian: 18 states + 1 call
+    # each Jacobian: one call per colour (8 for Example 2's 18 states) + the predicted point
+    assert r.stats["nfev"] > r.stats["jacobians"] * (colours(load_scenario("example2"))[1] + 1)

@@ -10,8 +10,6 @@ import pytest
 
 from resilient_dsc.control import make_controller
 from resilient_dsc.scenarios import load_scenario
-from resilient_dsc.sim.closed_loop import ClosedLoop
-from resilient_dsc.sim.simulate import resolve_gains
 from resilient_dsc.sim._fast.codegen import psi_groups, tables
 from resilient_dsc.sim._fast.sparsity import (
     colour_columns,
@@ -19,6 +17,8 @@ from resilient_dsc.sim._fast.sparsity import (
     jacobian_colouring,
 )
 from resilient_dsc.sim._fast.system import layout
+from resilient_dsc.sim.closed_loop import ClosedLoop
+from resilient_dsc.sim.simulate import resolve_gains
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = [
