@@ -9,5 +9,7 @@
 * :mod:`.modules` — writes the one engine module into the on-disk cache keyed by its hash and
   imports it (Numba ``cache=True`` keeps the machine code next to it);
 * :mod:`.system` — packs a closed loop (plant tables, gains, initial state) into the
-  engine's named tuple ``System``.
+  engine's named tuple ``System``;
+* :mod:`.sparsity` — the structural pattern of the closed-loop Jacobian and a colouring of its
+  columns, so the stiff methods' finite differences take one call per colour.
 """
