@@ -23,6 +23,9 @@ arrays (see :mod:`.system`)::
     S.hold (N + 1,): ``hold[0] = 0`` continuous-time controllers; ``hold[0] = 1`` the
             sampled-data hold: u_i = ``hold[1 + i]`` (already saturated) and the controller
             states stay constant (zero derivative) between samples
+    S.jac_col_ptr, S.jac_col_rows, S.jac_colour_ptr, S.jac_colour_cols: the Jacobian's
+            structural pattern (rows per column) and its column colouring (.sparsity), read
+            by the coloured finite differences of the stiff methods
 
 One step loop (``_drive``, below): every integrator of the engine is a *stepper* plugged into
 it (the explicit pairs here, ROS34PW2 in ``rosenbrock_src``, LSODA in ``multistep_src``), so the
@@ -58,6 +61,10 @@ def _run_system(S, cp, ph):
         S.u_max,
         S.hold,
         np.empty(S.stack.size),  # each run of a batch evaluates the plant on its own stack
+        S.jac_col_ptr,
+        S.jac_col_rows,
+        S.jac_colour_ptr,
+        S.jac_colour_cols,
     )
 
 
