@@ -46,7 +46,8 @@ from .simulate import BACKENDS, choose_method, resolve_gains, run_settings, simu
 
 VARIATION_KEYS = ("x0", "x0_scale", "gains", "phi_amplitude", "phi_sine")
 SINE_KEYS = ("amplitude", "frequency", "phase")
-CHUNK = 256  #: runs per compiled call (progress is reported between chunks)
+CHUNK = 256  #: runs per compiled call when progress is shown (reported between chunks)
+RUNS_PER_GRAB = 1  #: runs a thread of the batch kernel takes at a time (dynamic scheduling)
 
 
 # ----------------------------------------------------------------------------- variations
@@ -401,12 +402,21 @@ def _compiled(scenario, variations, controller, workers, given, progress) -> lis
     from ._fast.rosenbrock import driver_entry
     from ._fast.system import gain_array
 
+    base_cp = gain_array(base)
+    seen: dict[int, tuple[object, np.ndarray]] = {}  # id(var["gains"]) -> (it, its CP row)
     for k, var in enumerate(variations):
-        gains = variation_gains(base, var, k)
-        if [type(g) for g in gains] != kinds:
-            _fail(k, "gains", "a variation cannot change the controller type")
+        over = var.get("gains")
+        if over is None:
+            CPs[k] = base_cp
+        elif id(over) in seen:  # runs sharing one gains object (tune: a trial's profiles)
+            CPs[k] = seen[id(over)][1]
+        else:
+            gains = variation_gains(base, var, k)
+            if [type(g) for g in gains] != kinds:
+                _fail(k, "gains", "a variation cannot change the controller type")
+            CPs[k] = gain_array(gains)
+            seen[id(over)] = (over, CPs[k])
         x0s[k] = np.concatenate([np.asarray(x, float) for x in variation_x0(scenario, var, k)])
-        CPs[k] = gain_array(gains)
         PHs[k] = variation_overrides(N, var, k)
     mod = prep.plant.module
     S = prep.S
@@ -422,15 +432,27 @@ def _compiled(scenario, variations, controller, workers, given, progress) -> lis
     metrics = np.empty((R, N, 5))
     info = np.empty((R, 7))
     start = time.perf_counter()
+    step = CHUNK if progress else max(R, 1)  # one call (one barrier) unless progress is shown
     try:
-        for a in range(0, R, CHUNK):
-            b = min(R, a + CHUNK)
-            m, inf = driver_entry(mod, opts.method, "run_batch")(  # method dispatch
-                S, x0s[a:b], CPs[a:b], PHs[a:b], grid, *args, SETTLING_THRESHOLD, ULTIMATE_WINDOW
-            )
-            metrics[a:b], info[a:b] = m, inf
-            if progress:
-                print(f"batch: {b}/{R} runs ({time.perf_counter() - start:.1f} s)", file=sys.stderr)
+        # runs go to the threads one at a time as they free up, not in equal contiguous
+        # blocks: one slow run (stiff or unstable gains) no longer holds its block's thread
+        with numba.parallel_chunksize(RUNS_PER_GRAB):
+            for a in range(0, R, step):
+                b = min(R, a + step)
+                m, inf = driver_entry(mod, opts.method, "run_batch")(  # method dispatch
+                    S,
+                    x0s[a:b],
+                    CPs[a:b],
+                    PHs[a:b],
+                    grid,
+                    *args,
+                    SETTLING_THRESHOLD,
+                    ULTIMATE_WINDOW,
+                )
+                metrics[a:b], info[a:b] = m, inf
+                if progress:
+                    took = time.perf_counter() - start
+                    print(f"batch: {b}/{R} runs ({took:.1f} s)", file=sys.stderr)
     finally:
         numba.set_num_threads(old_threads)
     return [_run_dict(k, scenario, base, metrics[k], info[k], opts) for k in range(R)]
