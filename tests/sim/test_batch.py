@@ -158,3 +158,29 @@ def test_large_batch_takes_the_multistep_method_where_it_needs_fewer_calls():
     kept = simulate_batch("example1", [{}] * PROBE_MIN_RUNS, horizon=2.0, rtol=1e-6, atol=1e-9)
     assert kept[0]["stats"]["method"] == "RK45"
     assert "LSODA measured on 4 runs of the batch" in kept[0]["stats"]["choice"]
+
+
+def test_scheduling_and_shared_gains_leave_every_run_unchanged(example2):
+    """Runs handed to the threads one at a time, gains shared by several runs (validated
+    once): every run equals the same run alone on one thread, bit for bit, in order."""
+    slow = {"kappa": [0.002], "rho": 150.0}  # stiff filters: a slow run among fast ones
+    fast = {"D": 3.0}
+    variations = [
+        {"x0_scale": 0.6 + 0.1 * k, "gains": slow if k % 3 == 0 else fast} for k in range(7)
+    ]
+    variations.append({"x0_scale": 1.1, "gains": dict(fast)})  # equal, not the same object
+    kw = {"horizon": 2.0, "method": "RK45", "rtol": 1e-6, "atol": 1e-9}
+    together = simulate_batch(example2, variations, workers=2, **kw)
+    for k, var in enumerate(variations):
+        alone = simulate_batch(example2, [var], workers=1, **kw)[0]
+        assert together[k] == {**alone, "run": k}
+    assert together[0]["stats"]["nfev"] > together[1]["stats"]["nfev"]  # the slow ones are
+    with_progress = simulate_batch(example2, variations, progress=True, **kw)
+    assert with_progress == together
+
+
+def test_a_bad_gains_object_shared_by_runs_names_its_first_run(example2):
+    bad = {"b": [1.0, -1.0]}
+    variations = [{}, {"gains": bad}, {"gains": bad}]
+    with pytest.raises(InputError, match=r"variations\[1\]: gains\[1\]\.b: value 2 must be > 0"):
+        simulate_batch(example2, variations, horizon=0.1)

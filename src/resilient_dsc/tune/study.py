@@ -1,7 +1,8 @@
 """The Optuna study: storage in ``DIR``, deterministic ask/tell, resume, retry.
 
 Storage: Optuna's ``JournalStorage`` on a ``JournalFileBackend`` (``DIR/study.journal``), an
-append-only log that survives a killed driver (every ask and tell is one appended record).
+append-only log that survives a killed driver (every ask and tell is one appended record,
+flushed at once; synced to disk once per finished trial: :mod:`.journal`).
 
 Determinism: trials are asked ``batch`` at a time, evaluated in parallel and told **in ask
 order**; before each round the sampler is rebuilt with a seed derived from ``(seed, round)``,
@@ -46,10 +47,11 @@ def quiet_optuna() -> None:
 def storage(out: Path):
     """The journal storage of the study in ``out`` (created on first use)."""
     from optuna.storages import JournalStorage
-    from optuna.storages.journal import JournalFileBackend
+
+    from .journal import journal_backend
 
     out.mkdir(parents=True, exist_ok=True)
-    return JournalStorage(JournalFileBackend(str(out / JOURNAL)))
+    return JournalStorage(journal_backend(str(out / JOURNAL)))
 
 
 def round_seed(seed: int, round_no: int) -> int:
