@@ -7,7 +7,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from ._args import add_cluster_arguments, cluster_options
+from ._args import add_cluster_arguments, runner_options
 
 NAME = "sweep"
 HELP = "run a sweep spec (TOML) on a local Dask cluster or a scheduler; resumable"
@@ -24,6 +24,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     add_cluster_arguments(p)
     p.add_argument(
+        "--in-process",
+        action="store_true",
+        help="no Dask: the same tasks one after the other here, each compiled batch over all "
+        "cores (no cluster start-up or warm-up; no isolation from a crashing run)",
+    )
+    p.add_argument(
         "--retry-failed",
         action="store_true",
         help="rerun exactly the failed rows of --out (their new rows replace them); the spec "
@@ -37,13 +43,11 @@ def main(args: argparse.Namespace) -> int:
     from ..sweep import sweep
     from ..sweep.store import read_meta
 
-    cluster = cluster_options(args)
     table = sweep(
         args.spec,
         retry_failed=args.retry_failed,
         out=args.out,
-        workers=args.workers,
-        **cluster,
+        **runner_options(args),
         progress=not args.quiet,
         plots=not args.no_plots,
     )
@@ -63,9 +67,10 @@ def main(args: argparse.Namespace) -> int:
     sessions = meta.get("sessions") or []
     if sessions and sessions[-1].get("runs_per_s"):
         s = sessions[-1]
+        where = "thread(s) in process" if s.get("in_process") else "worker(s)"
         print(
             f"last session: {s['todo_rows']} rows in {s['wall_s']:.1f} s on {s['workers']} "
-            f"worker(s): {s['runs_per_s']:.2f} runs/s ({s['rows_per_s']:.2f} rows/s)"
+            f"{where}: {s['runs_per_s']:.2f} runs/s ({s['rows_per_s']:.2f} rows/s)"
         )
     sys.stdout.flush()
     return 0

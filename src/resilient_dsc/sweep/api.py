@@ -18,6 +18,7 @@ from .execute import (
     n_workers_of,
     open_client,
     run_units,
+    run_units_here,
     warm_up,
 )
 from .plan import Plan, fingerprint, identity, make_plan, run_settings_of
@@ -147,7 +148,7 @@ def sweep(
     out: str | Path,
     client=None,
     scheduler: str | None = None,
-    workers: int = 2,
+    workers: int | None = 2,
     progress: bool = True,
     plots: bool = True,
     task_fn: Callable = run_task,
@@ -166,7 +167,9 @@ def sweep(
     client : distributed.Client, optional
         Use this client. Else ``scheduler`` (``tcp://host:port`` or ``tls://host:port``) is
         connected to, else a LocalCluster of ``workers`` processes (1 thread each, every
-        socket on 127.0.0.1) is started for this call.
+        socket on 127.0.0.1) is started for this call; ``workers=None``: no Dask, the same
+        tasks run one after the other in this process, each compiled batch over every core
+        (no cluster to start, to warm up or to stop; no isolation from a crashing run).
     progress, plots : bool
         Progress on stderr; ``map_<controller>.png`` and ``boundary.png`` in ``out``.
     task_fn : callable
@@ -231,15 +234,20 @@ def sweep(
             bar.update(len(rows), sum(r["status"] == "failed" for r in rows))
 
         with open_client(client, scheduler, workers, dashboard=dashboard, security=security) as c:
-            n_workers = max(1, n_workers_of(c))
-            backend = plan.settings.backend
+            settings = plan.settings
+            here = c is None
+            if here:  # in process: each batch call on every core
+                settings = replace(settings, threads=None)
+            n_workers = max(1, _threads() if here else n_workers_of(c))
+            backend = settings.backend
+            # the same tasks as on n_workers Dask workers (so the same batch calls and rows)
             size = spec.batch_size or default_batch_size(len(todo), n_workers, backend)
             warm = 0.0
             if backend == "compiled":
                 t_warm = time.perf_counter()
                 units = list({c_: (p, c_) for p, c_ in todo}.values())  # one per controller
                 try:
-                    warm_up(c, task_fn, plan.ref, plan.settings, units)
+                    warm_up(c, task_fn, plan.ref, settings, units)
                 except Exception:  # a warm-up is an optimisation; the sweep reports failures
                     pass
                 warm = time.perf_counter() - t_warm
@@ -249,10 +257,13 @@ def sweep(
             # the last tasks of the workers end together; rows are keyed, order is free
             work = spread(todo) if backend == "compiled" else todo
             try:
-                run_units(c, plan.ref, plan.settings, work, size, on_rows, task_fn)
+                if here:
+                    run_units_here(plan.ref, settings, work, size, on_rows, task_fn)
+                else:
+                    run_units(c, plan.ref, settings, work, size, on_rows, task_fn)
             finally:
                 bar.close()
-        wall = time.perf_counter() - t0
+            wall = time.perf_counter() - t0  # the runs, not the cluster's shutdown
         if retry_failed:
             session["replaced_rows"] = store.drop_superseded(out, schema)
         session.update(
@@ -260,6 +271,7 @@ def sweep(
             wall_s=wall,
             warmup_s=warm,
             workers=n_workers,
+            in_process=here,
             batch_size=size,
             rows_per_s=len(todo) / wall if wall > 0 else None,
             runs_per_s=len(todo) / len(spec.controllers) / wall if wall > 0 else None,
@@ -291,6 +303,15 @@ def ordered(table: pa.Table | None, plan: Plan) -> pa.Table:
     }
     idx = [where[(p.run_id, c)] for p, c in plan.units if (p.run_id, c) in where]
     return table.take(pa.array(idx, pa.int64())).replace_schema_metadata(None)
+
+
+def _threads() -> int:
+    """Cores an in-process sweep's batch calls use (Numba's threads; 1 without Numba)."""
+    try:
+        import numba
+    except ImportError:
+        return 1
+    return int(numba.get_num_threads())
 
 
 def spread(units: list) -> list:

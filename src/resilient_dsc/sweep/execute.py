@@ -169,12 +169,16 @@ def warm_up(client, task_fn: Callable, ref: ScenarioRef, settings: RunSettings, 
     """Run ``units`` once on every worker with a tiny horizon (loads the compiled kernel).
 
     Each worker process loads the compiled module from Numba's disk cache on its first batch;
-    doing it here keeps that one-off cost out of the measured sweep rate.
+    doing it here keeps that one-off cost out of the measured sweep rate. ``client`` None:
+    the same in this process.
     """
     from dataclasses import replace
 
     T = min(settings.output_step, settings.horizon)
     tiny = replace(settings, horizon=T, output_step=T)
+    if client is None:
+        task_fn(ref, tiny, units)
+        return
     futures = [
         client.submit(task_fn, ref, tiny, units, workers=[w], pure=False, allow_other_workers=True)
         for w in client.nthreads()
@@ -221,6 +225,21 @@ def n_workers_of(client, default: int = 1) -> int:
         return len(client.nthreads())
     except Exception:  # pragma: no cover - scheduler without info
         return default
+
+
+def run_units_here(
+    ref: ScenarioRef,
+    settings: RunSettings,
+    units: list[Unit],
+    batch_size: int,
+    on_rows: Callable[[list[dict]], None],
+    task_fn: Callable = run_task,
+) -> None:
+    """:func:`run_units` without Dask: the same tasks, one after the other in this process,
+    each compiled batch over every core (``settings.threads`` None). No worker can die, so
+    nothing is quarantined; a run that raises is still a ``failed`` row (:func:`run_task`)."""
+    for batch in batches(units, batch_size):
+        on_rows(task_fn(ref, settings, batch))
 
 
 def run_units(

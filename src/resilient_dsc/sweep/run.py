@@ -61,6 +61,9 @@ class RunSettings:
     max_nfev: int | None
     domination_L: float | None  #: L for domination runs without their own L or gain.L
     replaces_phi: bool
+    #: Numba threads of a compiled batch call: 1 on a Dask worker (a process per core),
+    #: None in process (all cores: a sweep without Dask)
+    threads: int | None = 1
 
 
 @dataclass(frozen=True)
@@ -291,7 +294,8 @@ def run_group(
 ) -> list[dict[str, Any]]:
     """Rows of ``points`` under one controller from one compiled batch call (never raises).
 
-    Numba runs 1 thread here: a Dask worker is one process per core. If the batch call
+    Numba runs ``settings.threads`` threads here (1: a Dask worker is one process per core;
+    None: every core, a sweep without Dask). If the batch call
     itself raises (it checks every variation first), the points run one by one through
     :func:`run_one`, which turns each problem into that run's ``failed`` row.
     """
@@ -309,7 +313,7 @@ def run_group(
             scenario,
             variations,
             backend="compiled",
-            workers=1,
+            workers=settings.threads,
             horizon=settings.horizon,
             output_step=settings.output_step,
             divergence_bound=settings.divergence_bound,
