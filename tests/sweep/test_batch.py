@@ -129,3 +129,67 @@ def test_batch_sizes_keep_two_workers_busy():
     assert default_batch_size(10, 2, "compiled") == 10  # one task: nothing to share
     assert default_batch_size(10**6, 2, "compiled") == 600
     assert default_batch_size(3600, 2) == 32  # reference backend: as before
+
+
+def test_in_process_sweep_equals_the_worker_tasks_and_resumes(tmp_path, capsys):
+    """``workers=None`` (``--in-process``): the tasks Dask workers would run (same batches,
+    same rows), here on every core; a rerun finds everything done."""
+    import pyarrow.parquet as pq
+
+    from resilient_dsc.cli import main
+    from resilient_dsc.sweep import sweep
+    from resilient_dsc.sweep.api import spread
+    from resilient_dsc.sweep.execute import batches
+    from resilient_dsc.sweep.store import read_meta
+
+    data = {**SPEC, "controllers": ["proposed", "domination"]}
+    table = sweep(data, out=tmp_path / "o", workers=None, progress=False, plots=False)
+    plan, st = compiled_plan(data)
+    size = default_batch_size(plan.n_units, 2, "compiled")
+    on_workers = [r for b in batches(spread(plan.units), size) for r in run_task(plan.ref, st, b)]
+    key = {(r["run_id"], r["controller"]): r for r in on_workers}
+    got = table.to_pylist()
+    assert len(got) == plan.n_units == len(key)
+    for row in got:
+        want = key[(row["run_id"], row["controller"])]
+        assert {k: v for k, v in row.items() if k != "wall_s"} == {
+            k: want[k] for k in row if k != "wall_s"
+        }
+    session = read_meta(tmp_path / "o")["sessions"][-1]
+    assert session["in_process"] is True and session["batch_size"] == size
+    # the command line: --in-process, and a rerun that finds every row done
+    spec = tmp_path / "s.toml"
+    import tomlkit
+
+    spec.write_text(tomlkit.dumps(data))
+    assert (
+        main(
+            [
+                "sweep",
+                str(spec),
+                "--out",
+                str(tmp_path / "c"),
+                "--in-process",
+                "--quiet",
+                "--no-plots",
+            ]
+        )
+        == 0
+    )
+    assert "thread(s) in process" in capsys.readouterr().out
+    assert pq.read_table(tmp_path / "c" / "results.parquet").num_rows == plan.n_units
+    assert (
+        main(
+            [
+                "sweep",
+                str(spec),
+                "--out",
+                str(tmp_path / "c"),
+                "--in-process",
+                "--quiet",
+                "--no-plots",
+            ]
+        )
+        == 0
+    )
+    assert read_meta(tmp_path / "c")["sessions"][-1]["in_process"] is True
