@@ -162,34 +162,9 @@ def test_in_process_sweep_equals_the_worker_tasks_and_resumes(tmp_path, capsys):
     import tomlkit
 
     spec.write_text(tomlkit.dumps(data))
-    assert (
-        main(
-            [
-                "sweep",
-                str(spec),
-                "--out",
-                str(tmp_path / "c"),
-                "--in-process",
-                "--quiet",
-                "--no-plots",
-            ]
-        )
-        == 0
-    )
+    argv = ["sweep", str(spec), "--out", str(tmp_path / "c"), "--in-process", "--quiet"]
+    assert main([*argv, "--no-plots"]) == 0
     assert "thread(s) in process" in capsys.readouterr().out
     assert pq.read_table(tmp_path / "c" / "results.parquet").num_rows == plan.n_units
-    assert (
-        main(
-            [
-                "sweep",
-                str(spec),
-                "--out",
-                str(tmp_path / "c"),
-                "--in-process",
-                "--quiet",
-                "--no-plots",
-            ]
-        )
-        == 0
-    )
+    assert main([*argv, "--no-plots"]) == 0  # nothing left to run
     assert read_meta(tmp_path / "c")["sessions"][-1]["in_process"] is True

@@ -18,7 +18,6 @@ from .execute import (
     n_workers_of,
     open_client,
     run_units,
-    run_units_here,
     warm_up,
 )
 from .plan import Plan, fingerprint, identity, make_plan, run_settings_of
@@ -257,10 +256,7 @@ def sweep(
             # the last tasks of the workers end together; rows are keyed, order is free
             work = spread(todo) if backend == "compiled" else todo
             try:
-                if here:
-                    run_units_here(plan.ref, settings, work, size, on_rows, task_fn)
-                else:
-                    run_units(c, plan.ref, settings, work, size, on_rows, task_fn)
+                run_units(c, plan.ref, settings, work, size, on_rows, task_fn)
             finally:
                 bar.close()
             wall = time.perf_counter() - t0  # the runs, not the cluster's shutdown

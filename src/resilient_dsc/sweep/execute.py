@@ -227,21 +227,6 @@ def n_workers_of(client, default: int = 1) -> int:
         return default
 
 
-def run_units_here(
-    ref: ScenarioRef,
-    settings: RunSettings,
-    units: list[Unit],
-    batch_size: int,
-    on_rows: Callable[[list[dict]], None],
-    task_fn: Callable = run_task,
-) -> None:
-    """:func:`run_units` without Dask: the same tasks, one after the other in this process,
-    each compiled batch over every core (``settings.threads`` None). No worker can die, so
-    nothing is quarantined; a run that raises is still a ``failed`` row (:func:`run_task`)."""
-    for batch in batches(units, batch_size):
-        on_rows(task_fn(ref, settings, batch))
-
-
 def run_units(
     client,
     ref: ScenarioRef,
@@ -253,10 +238,17 @@ def run_units(
 ) -> None:
     """Submit ``units`` in batches; hand each finished task's rows to ``on_rows``.
 
+    ``client`` None: no Dask; the same tasks run one after the other in this process (each
+    compiled batch over every core when ``settings.threads`` is None), nothing to quarantine.
+
     Tasks that come back as ``KilledWorker`` are quarantined: after the main pass their
     units run one task at a time, alone on the cluster, so a second worker death can be
     blamed on the one run in flight (recorded ``failed``), not on its neighbours.
     """
+    if client is None:
+        for batch in batches(units, batch_size):
+            on_rows(task_fn(ref, settings, batch))
+        return
     from distributed import KilledWorker
     from distributed.client import FutureCancelledError
 
