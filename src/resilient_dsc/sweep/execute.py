@@ -169,12 +169,16 @@ def warm_up(client, task_fn: Callable, ref: ScenarioRef, settings: RunSettings, 
     """Run ``units`` once on every worker with a tiny horizon (loads the compiled kernel).
 
     Each worker process loads the compiled module from Numba's disk cache on its first batch;
-    doing it here keeps that one-off cost out of the measured sweep rate.
+    doing it here keeps that one-off cost out of the measured sweep rate. ``client`` None:
+    the same in this process.
     """
     from dataclasses import replace
 
     T = min(settings.output_step, settings.horizon)
     tiny = replace(settings, horizon=T, output_step=T)
+    if client is None:
+        task_fn(ref, tiny, units)
+        return
     futures = [
         client.submit(task_fn, ref, tiny, units, workers=[w], pure=False, allow_other_workers=True)
         for w in client.nthreads()
@@ -234,10 +238,17 @@ def run_units(
 ) -> None:
     """Submit ``units`` in batches; hand each finished task's rows to ``on_rows``.
 
+    ``client`` None: no Dask; the same tasks run one after the other in this process (each
+    compiled batch over every core when ``settings.threads`` is None), nothing to quarantine.
+
     Tasks that come back as ``KilledWorker`` are quarantined: after the main pass their
     units run one task at a time, alone on the cluster, so a second worker death can be
     blamed on the one run in flight (recorded ``failed``), not on its neighbours.
     """
+    if client is None:
+        for batch in batches(units, batch_size):
+            on_rows(task_fn(ref, settings, batch))
+        return
     from distributed import KilledWorker
     from distributed.client import FutureCancelledError
 
