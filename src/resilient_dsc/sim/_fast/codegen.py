@@ -30,12 +30,11 @@ from ...scenarios.expr import Binary, Call, Expr, Num, Unary, Var, evaluate
 _STATE = re.compile(r"^x(\d+)_(\d+)$")
 
 
-#: opcodes of a program: loads push one value (their argument: a relative state offset, a
-#: foreign slot or a parameter slot), operators pop their operands and push the result;
-#: ``sqr/cube/quart`` are ``**`` with a literal exponent 2, 3, 4 (``x*x``, ``x*x*x``,
-#: ``(x*x)*(x*x)``), ``pow`` any other (real power: NaN for a negative base and a fractional
-#: exponent). The evaluator in ``plant_eval_src.py`` uses the same numbers.
-OPCODES: dict[str, int] = {
+#: opcodes of the canonical postfix form that keys a *shape* (:func:`shape_key`): loads push
+#: one value (their argument: a relative state offset, a foreign slot or a parameter slot),
+#: operators pop their operands and push the result; ``sqr/cube/quart`` are ``**`` with a
+#: literal exponent 2, 3, 4, ``pow`` any other.
+SHAPE_OPCODES: dict[str, int] = {
     "t": 0,
     "_u": 1,
     "_o1": 2,
@@ -70,51 +69,60 @@ OPCODES: dict[str, int] = {
 }
 _LITERAL_POWERS = {2.0: "sqr", 3.0: "cube", 4.0: "quart"}
 
+_LEAVES = ("P", "X", "R")  #: operand kinds of the fused operators: parameter, state, register
+_ARITH = ("+", "-", "*", "/")
+
+
+def _opcodes() -> dict[str, int]:
+    names = ["push_P", "push_X", "push_R", "push_t", "push_u", "store", "sin_X", "cos_X"]
+    names += [f"acc{b}{k}" for k in _LEAVES for b in _ARITH]  # acc = acc op leaf
+    names += [f"{k}{b}acc" for k in _LEAVES for b in _ARITH]  # acc = leaf op acc
+    names += [f"stk{b}acc" for b in (*_ARITH, "pow", "atan2", "min", "max")]
+    names += ["sqr", "cube", "quart", "neg", "sin", "cos", "tan", "exp", "log", "sqrt"]
+    names += ["abs", "tanh", "sinh", "cosh", "atan", "sign"]
+    return {n: c for c, n in enumerate(names)}
+
+
+#: opcodes of an executable program (numbers used by ``plant_eval_src.py``): an accumulator
+#: machine. ``acc`` holds the value on top, ``push_*`` moves ``acc`` onto the member's stack
+#: and loads a leaf (a parameter ``P``, a state slot ``X`` of the member's index row, a
+#: register ``R`` holding a common sub-expression, ``t``, the own input ``u``); ``acc+P`` is
+#: ``acc = acc + parameter``, ``P-acc`` is ``acc = parameter - acc``, ``stk*acc`` pops the
+#: left operand; ``store`` copies ``acc`` into a register; ``sin_X``/``cos_X`` push the sine or
+#: cosine of a state; the functions and literal powers act on ``acc``.
+OPCODES: dict[str, int] = _opcodes()
+_FUNCS = {"log": "log", "ln": "log"}
+
 
 @dataclass
 class ShapeGroup:
     """Members sharing one canonical expression: its program, their index and parameter tables."""
 
-    program: tuple[int, ...]  #: flat (opcode, argument) pairs, postfix order
-    depth: int  #: stack slots the program needs
+    program: tuple[int, ...]  #: flat (opcode, argument) pairs of the accumulator machine
+    depth: int  #: slots the program needs per member: registers, then the stack
     n_foreign: int
     n_params: int
-    ints: list[list[int]] = field(default_factory=list)  #: per member: out, sub, base, f...
+    slots: tuple[str, ...] = ()  #: canonical state of each state slot (``_o1``, ``_r0``, ``_f0``)
+    ints: list[list[int]] = field(default_factory=list)  #: per member: out, sub, states...
     floats: list[list[float]] = field(default_factory=list)  #: per member: parameters
 
 
-def program(tree: Expr) -> tuple[tuple[int, ...], int]:
-    """Postfix program ``(opcode, argument)*`` of a canonical tree and its stack depth.
-
-    Operands are pushed left to right, so the evaluator performs the reference path's
-    operations in the same order (:func:`~resilient_dsc.scenarios.expr.evaluate`).
-    """
+def shape_key(tree: Expr) -> tuple[int, ...]:
+    """Canonical postfix form of a canonical tree: the key of its shape (group)."""
     code: list[int] = []
-    depth = 0
-    top = 0
-
-    def push(op: str, arg: int = 0) -> None:
-        nonlocal depth, top
-        code.extend((OPCODES[op], arg))
-        top += 1
-        depth = max(depth, top)
-
-    def apply(op: str, arity: int) -> None:
-        nonlocal top
-        code.extend((OPCODES[op], 0))
-        top -= arity - 1
 
     def walk(e: Expr) -> None:
         if isinstance(e, Var):
             name = e.name
             if name in ("t", "_u", "_o1"):
-                push(name)
+                code.extend((SHAPE_OPCODES[name], 0))
             elif name.startswith("_r"):
-                push("rel", -int(name[3:]) if name[2] == "m" else int(name[2:]))
+                rel = -int(name[3:]) if name[2] == "m" else int(name[2:])
+                code.extend((SHAPE_OPCODES["rel"], rel))
             elif name.startswith("_f"):
-                push("foreign", int(name[2:]))
+                code.extend((SHAPE_OPCODES["foreign"], int(name[2:])))
             elif name.startswith("_p"):
-                push("param", int(name[2:]))
+                code.extend((SHAPE_OPCODES["param"], int(name[2:])))
             else:
                 raise ValueError(f"unexpected slot {name!r} in a canonical expression")
         elif isinstance(e, Num):
@@ -122,25 +130,194 @@ def program(tree: Expr) -> tuple[tuple[int, ...], int]:
         elif isinstance(e, Unary):
             walk(e.operand)
             if e.op == "-":
-                apply("neg", 1)
+                code.extend((SHAPE_OPCODES["neg"], 0))
         elif isinstance(e, Binary):
             if e.op == "**" and isinstance(e.right, Num):  # literal 1..4 (see _Canon)
                 walk(e.left)
                 if e.right.value != 1.0:
-                    apply(_LITERAL_POWERS[e.right.value], 1)
+                    code.extend((SHAPE_OPCODES[_LITERAL_POWERS[e.right.value]], 0))
                 return
             walk(e.left)
             walk(e.right)
-            apply("pow" if e.op == "**" else e.op, 2)
+            code.extend((SHAPE_OPCODES["pow" if e.op == "**" else e.op], 0))
         elif isinstance(e, Call):
             for a in e.args:
                 walk(a)
-            apply(e.func, len(e.args))
+            code.extend((SHAPE_OPCODES[e.func], 0))
         else:
             raise TypeError(f"unknown expression node {e!r}")
 
     walk(tree)
-    return tuple(code), depth
+    return tuple(code)
+
+
+def _strip(e: Expr) -> Expr:
+    """``e`` without the no-op nodes (unary ``+``, ``** 1``): the nodes the program evaluates."""
+    while True:
+        if isinstance(e, Unary) and e.op != "-":
+            e = e.operand
+        elif isinstance(e, Binary) and e.op == "**" and isinstance(e.right, Num):
+            if e.right.value != 1.0:
+                return e
+            e = e.left
+        else:
+            return e
+
+
+def _children(e: Expr) -> tuple[Expr, ...]:
+    if isinstance(e, Unary):
+        return (_strip(e.operand),)
+    if isinstance(e, Binary):
+        if e.op == "**" and isinstance(e.right, Num):
+            return (_strip(e.left),)
+        return (_strip(e.left), _strip(e.right))
+    if isinstance(e, Call):
+        return tuple(_strip(a) for a in e.args)
+    return ()
+
+
+class _Emitter:
+    """One canonical tree as a program of the accumulator machine (:data:`OPCODES`).
+
+    Every operation of the tree is performed once, with the same operands in the same order,
+    so the value is bit-identical to a plain postfix evaluation: a repeated sub-expression
+    (same canonical form, such as ``sin(x_{i,1})`` in Example 2) is computed once and read
+    back from a register (the same IEEE operations give the same double), and an operator
+    whose operand is a leaf reads it directly instead of from the stack.
+    """
+
+    def __init__(self, tree: Expr, fuse: bool = True):
+        self.fuse = fuse  # False: a plain postfix program (no registers, no fused operands)
+        self.ids: dict[tuple, int] = {}  # hash-consing: node key -> id
+        self.uses: dict[int, int] = {}  # uses of each node id when a repeat is not re-entered
+        self.node_id: dict[int, int] = {}  # id(node) -> node id
+        self.code: list[int] = []
+        self.slots: list[str] = []
+        self.reg: dict[int, int] = {}  # node id -> register, once computed
+        self.n_regs = 0
+        self.reg_ops: list[int] = []  # positions of the operators that name a register
+        self.sp = self.depth = 0
+        root = _strip(tree)
+        self._count(root)
+        self._emit(root)
+
+    def _key(self, e: Expr) -> int:
+        nid = self.node_id.get(id(e))
+        if nid is None:
+            if isinstance(e, Var):
+                key: tuple = ("v", e.name)
+            elif isinstance(e, Unary):
+                key = ("neg", self._key(_children(e)[0]))
+            elif isinstance(e, Binary):
+                op = e.op if not isinstance(e.right, Num) else f"**{e.right.value}"
+                key = (op, *(self._key(c) for c in _children(e)))
+            elif isinstance(e, Call):
+                key = (_FUNCS.get(e.func, e.func), *(self._key(c) for c in _children(e)))
+            else:
+                raise TypeError(f"unknown expression node {e!r}")
+            nid = self.ids.setdefault(key, len(self.ids))
+            self.node_id[id(e)] = nid
+        return nid
+
+    def _count(self, root: Expr) -> None:
+        """Uses of every sub-expression, a repeat not entered (its inside is computed once)."""
+        seen: set[int] = set()
+        todo = [root]
+        while todo:
+            node = todo.pop()
+            nid = self._key(node)
+            self.uses[nid] = self.uses.get(nid, 0) + 1
+            if nid not in seen:
+                seen.add(nid)
+                todo.extend(_children(node))
+
+    def _op(self, name: str, arg: int = 0, push: int = 0) -> None:
+        if name.endswith("R") or name.startswith("R") or name == "store":
+            self.reg_ops.append(len(self.code))  # its register: placed above the stack
+        self.code.extend((OPCODES[name], arg))
+        self.sp += push
+        self.depth = max(self.depth, self.sp)
+
+    def _leaf(self, e: Expr) -> tuple[str, int] | None:
+        """``(kind, argument)`` if ``e`` is read directly: a parameter, a state, a register."""
+        if isinstance(e, Var):
+            if e.name.startswith("_p"):
+                return "P", int(e.name[2:])
+            if e.name.startswith(("_o", "_r", "_f")):
+                if e.name not in self.slots:
+                    self.slots.append(e.name)
+                return "X", self.slots.index(e.name)
+            return None
+        r = self.reg.get(self._key(e))
+        return None if r is None else ("R", r)
+
+    def _operand(self, e: Expr) -> tuple[str, int] | None:
+        """The leaf an operator reads directly (none in a plain postfix program)."""
+        return self._leaf(e) if self.fuse else None
+
+    def _emit(self, e: Expr) -> None:
+        """Code that pushes ``acc`` and leaves the value of ``e`` in ``acc`` (net: one push)."""
+        leaf = self._leaf(e)
+        if leaf is not None:
+            self._op(f"push_{leaf[0]}", leaf[1], 1)
+            return
+        if isinstance(e, Var):  # t or the own input
+            self._op("push_t" if e.name == "t" else "push_u", 0, 1)
+            return
+        kids = _children(e)
+        if isinstance(e, Binary) and e.op in _ARITH:
+            left, right = kids
+            ll = self._operand(left)
+            if ll is not None and self._operand(right) is None:
+                self._emit(right)  # reading the leaf after it changes nothing (no effects)
+                self._op(f"{ll[0]}{e.op}acc", ll[1])
+            else:
+                self._emit(left)
+                rl = self._operand(right)  # a register may hold it now (computed in ``left``)
+                if rl is not None:
+                    self._op(f"acc{e.op}{rl[0]}", rl[1])
+                else:
+                    self._emit(right)
+                    self._op(f"stk{e.op}acc", 0, -1)
+        elif isinstance(e, Binary) and isinstance(e.right, Num):  # a literal power 2..4
+            self._emit(kids[0])
+            self._op(_LITERAL_POWERS[e.right.value])
+        elif isinstance(e, Binary | Call) and len(kids) == 2:  # pow, atan2, min, max
+            self._emit(kids[0])
+            self._emit(kids[1])
+            self._op("stkpowacc" if isinstance(e, Binary) else f"stk{e.func}acc", 0, -1)
+        elif isinstance(e, Unary):
+            self._emit(kids[0])
+            self._op("neg")
+        elif isinstance(e, Call):
+            arg = self._operand(kids[0])
+            if e.func in ("sin", "cos") and arg is not None and arg[0] == "X":
+                self._op(f"{e.func}_X", arg[1], 1)
+            else:
+                self._emit(kids[0])
+                self._op(_FUNCS.get(e.func, e.func))
+        else:
+            raise TypeError(f"unknown expression node {e!r}")
+        nid = self._key(e)
+        if self.fuse and self.uses[nid] > 1:  # needed again: keep it in a register
+            self.reg[nid] = self.n_regs
+            self._op("store", self.n_regs)
+            self.n_regs += 1
+
+    def program(self) -> tuple[tuple[int, ...], int, tuple[str, ...]]:
+        """``(code, slots per member, state slots)``: the stack, then the registers."""
+        code = list(self.code)
+        for c in self.reg_ops:  # a member's slice: its stack, then its registers
+            code[c + 1] += self.depth
+        return tuple(code), self.n_regs + self.depth, tuple(self.slots)
+
+
+def program(tree: Expr, fuse: bool = True) -> tuple[tuple[int, ...], int, tuple[str, ...]]:
+    """Program of a canonical tree for the accumulator machine: ``(code, depth, state slots)``
+    (``depth``: stack plus register slots per member; slot names in order of first use).
+    ``fuse=False`` gives the plain postfix program of the same tree (loads, then operators on
+    the stack: the reference the tests hold the fused programs to, bit for bit)."""
+    return _Emitter(tree, fuse).program()
 
 
 class _Canon:
@@ -209,34 +386,45 @@ class _Canon:
         return f"_f{self.foreign.index(k)}"
 
 
-def psi_groups(plant: Plant) -> list[ShapeGroup]:
-    """Group every psi_{i,j} of ``plant`` by canonical shape (order of first appearance)."""
+def _state_index(slot: str, c: _Canon, out: int, base: int) -> int:
+    """Plant-state index of a canonical state slot of a member with output ``out``."""
+    if slot == "_o1":
+        return base
+    if slot.startswith("_f"):
+        return c.foreign[int(slot[2:])]
+    return out + (-int(slot[3:]) if slot[2] == "m" else int(slot[2:]))
+
+
+def _group(groups: dict, tree: Expr, c: _Canon, out: int, sub: int, base: int, fuse: bool):
+    """Add one member (canonical ``tree``, its ``_Canon``) to the group of its shape."""
+    key = shape_key(tree)
+    g = groups.get(key)
+    if g is None:
+        code, depth, slots = program(tree, fuse)
+        g = groups[key] = ShapeGroup(code, depth, len(c.foreign), len(c.params), slots)
+    g.ints.append([out, sub, *(_state_index(s, c, out, base) for s in g.slots)])
+    g.floats.append(c.params)
+
+
+def psi_groups(plant: Plant, fuse: bool = True) -> list[ShapeGroup]:
+    """Group every psi_{i,j} of ``plant`` by canonical shape (order of first appearance);
+    ``fuse=False``: plain postfix programs (see :func:`program`)."""
     off = plant.offsets
     groups: dict[tuple[int, ...], ShapeGroup] = {}
     for i, s in enumerate(plant.subsystems, 1):
         for j, e in enumerate(s.psi):
             c = _Canon(i, off, j + 1)
-            code, depth = program(c(e))
-            g = groups.get(code)
-            if g is None:
-                g = groups[code] = ShapeGroup(code, depth, len(c.foreign), len(c.params))
-            g.ints.append([off[i - 1] + j, i - 1, off[i - 1], *c.foreign])
-            g.floats.append(c.params)
+            _group(groups, c(e), c, off[i - 1] + j, i - 1, off[i - 1], fuse)
     return list(groups.values())
 
 
-def phi_groups(plant: Plant) -> list[ShapeGroup]:
-    """Group every phi_i(t) of ``plant`` by canonical shape."""
+def phi_groups(plant: Plant, fuse: bool = True) -> list[ShapeGroup]:
+    """Group every phi_i(t) of ``plant`` by canonical shape (``fuse``: see :func:`program`)."""
     groups: dict[tuple[int, ...], ShapeGroup] = {}
     off = plant.offsets  # a property computing a cumsum: once, not per subsystem
     for i, s in enumerate(plant.subsystems, 1):
         c = _Canon(i, off)
-        code, depth = program(c(s.sensitivity))
-        g = groups.get(code)
-        if g is None:
-            g = groups[code] = ShapeGroup(code, depth, 0, len(c.params))
-        g.ints.append([i - 1])
-        g.floats.append(c.params)
+        _group(groups, c(s.sensitivity), c, i - 1, i - 1, off[i - 1], fuse)
     return list(groups.values())
 
 

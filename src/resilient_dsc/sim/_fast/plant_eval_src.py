@@ -6,110 +6,170 @@ one engine module, before the driver, which calls ``psi_all`` and ``phi_all``. N
 depends on a plant: a plant is its tables (:class:`~.codegen.PlantTables`), so a new plant, a
 new expression shape or a changed number compiles nothing.
 
-A program is a flat run of ``(opcode, argument)`` pairs in postfix order (numbers in
-:data:`.codegen.OPCODES`); each group of members shares one program and reads, per member
-``r``, its index row ``it[io + r * stride :]`` = ``out, subsystem, own offset, foreign first
-states...`` and its parameters ``ft[fo + r * n_params :]``. Every member evaluates on its own
-slice of one stack (so the members of a group may run in parallel in the driver's twins).
+A program is a flat run of ``(opcode, argument)`` pairs (numbers in
+:data:`.codegen.OPCODES`) for an *accumulator machine*: ``acc`` holds the value on top, loads
+push ``acc`` onto the member's stack, an operator whose operand is a leaf (a parameter, a
+state, a register) reads it directly, and a repeated sub-expression is computed once and
+read back from a register (:class:`.codegen._Emitter`: every operation of the expression is
+performed once, with the same operands in the same order, so the value is bit-identical to a
+plain postfix evaluation). Each group of members shares one program and reads, per member
+``r``, its index row ``it[io + r * stride :]`` = ``out, subsystem, states of its state
+slots...`` and its parameters ``ft[fo + r * n_params :]``. Every member evaluates on its own
+slice of one stack, ``depth`` slots: its stack, then its registers (so the members of a group
+may run in parallel in the driver's twins).
 """
 
 
 @_inline
 def _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, sb):
     """Value of the program at ``it[po:]`` for the member whose index row starts at ``k`` and
-    parameters at ``q``, on the stack slice starting at ``stk[sb]``."""
+    parameters at ``q``, on the slice starting at ``stk[sb]``."""
     sp = sb
+    acc = 0.0
+    kx = k + 2  # the member's state slots
     end = po + 2 * n_ops
     c = po
     while c < end:
         op = it[c]
         a = it[c + 1]
         c += 2
-        if op == 5:  # the most frequent first: parameters, own states, products, sums
-            stk[sp] = ft[q + a]
-            sp += 1
-        elif op == 3:
-            stk[sp] = x[it[k] + a]
-            sp += 1
-        elif op == 12:
+        # one flat dispatch; the operators of the shipped examples and the ring first
+        if op == 22:  # P*acc
+            acc = ft[q + a] * acc
+        elif op == 34:  # stk*acc
             sp -= 1
-            stk[sp - 1] = stk[sp - 1] * stk[sp]
-        elif op == 10:
+            acc = stk[sp] * acc
+        elif op == 32:  # stk+acc
             sp -= 1
-            stk[sp - 1] = stk[sp - 1] + stk[sp]
-        elif op == 2:
-            stk[sp] = x[it[k + 2]]
+            acc = stk[sp] + acc
+        elif op == 0:  # push_P
+            stk[sp] = acc
             sp += 1
-        elif op == 4:
-            stk[sp] = x[it[k + 3 + a]]
+            acc = ft[q + a]
+        elif op == 6:  # sin_X
+            stk[sp] = acc
             sp += 1
-        elif op == 11:
+            acc = math.sin(x[it[kx + a]])
+        elif op == 7:  # cos_X
+            stk[sp] = acc
+            sp += 1
+            acc = math.cos(x[it[kx + a]])
+        elif op == 1:  # push_X
+            stk[sp] = acc
+            sp += 1
+            acc = x[it[kx + a]]
+        elif op == 14:  # acc*X
+            acc = acc * x[it[kx + a]]
+        elif op == 3:  # push_t
+            stk[sp] = acc
+            sp += 1
+            acc = t
+        elif op == 20:  # P+acc
+            acc = ft[q + a] + acc
+        elif op == 10:  # acc*P
+            acc = acc * ft[q + a]
+        elif op == 8:  # acc+P
+            acc = acc + ft[q + a]
+        elif op == 5:  # store
+            stk[sb + a] = acc
+        elif op == 30:  # R*acc
+            acc = stk[sb + a] * acc
+        elif op == 33:  # stk-acc
             sp -= 1
-            stk[sp - 1] = stk[sp - 1] - stk[sp]
-        elif op == 20:
-            stk[sp - 1] = math.sin(stk[sp - 1])
-        elif op == 0:
-            stk[sp] = t
+            acc = stk[sp] - acc
+        elif op == 17:  # acc-R
+            acc = acc - stk[sb + a]
+        elif op == 44:  # sin
+            acc = math.sin(acc)
+        elif op == 45:  # cos
+            acc = math.cos(acc)
+        elif op == 40:  # sqr
+            acc = acc * acc
+        elif op == 26:  # X*acc
+            acc = x[it[kx + a]] * acc
+        elif op == 2:  # push_R
+            stk[sp] = acc
             sp += 1
-        elif op == 1:
-            stk[sp] = u[it[k + 1]]
+            acc = stk[sb + a]
+        elif op == 4:  # push_u
+            stk[sp] = acc
             sp += 1
-        elif op == 13:
+            acc = u[it[k + 1]]
+        elif op == 9:  # acc-P
+            acc = acc - ft[q + a]
+        elif op == 11:  # acc/P
+            acc = acc / ft[q + a]
+        elif op == 12:  # acc+X
+            acc = acc + x[it[kx + a]]
+        elif op == 13:  # acc-X
+            acc = acc - x[it[kx + a]]
+        elif op == 15:  # acc/X
+            acc = acc / x[it[kx + a]]
+        elif op == 16:  # acc+R
+            acc = acc + stk[sb + a]
+        elif op == 18:  # acc*R
+            acc = acc * stk[sb + a]
+        elif op == 19:  # acc/R
+            acc = acc / stk[sb + a]
+        elif op == 21:  # P-acc
+            acc = ft[q + a] - acc
+        elif op == 23:  # P/acc
+            acc = ft[q + a] / acc
+        elif op == 24:  # X+acc
+            acc = x[it[kx + a]] + acc
+        elif op == 25:  # X-acc
+            acc = x[it[kx + a]] - acc
+        elif op == 27:  # X/acc
+            acc = x[it[kx + a]] / acc
+        elif op == 28:  # R+acc
+            acc = stk[sb + a] + acc
+        elif op == 29:  # R-acc
+            acc = stk[sb + a] - acc
+        elif op == 31:  # R/acc
+            acc = stk[sb + a] / acc
+        elif op == 35:  # stk/acc
             sp -= 1
-            stk[sp - 1] = stk[sp - 1] / stk[sp]
-        elif op == 15:
-            w = stk[sp - 1]
-            stk[sp - 1] = w * w
-        elif op == 18:
-            stk[sp - 1] = -stk[sp - 1]
-        elif op == 21:
-            stk[sp - 1] = math.cos(stk[sp - 1])
-        else:
-            v, sp = _rare_op(op, stk, sp)
-            stk[sp - 1] = v
-    return stk[sb]
+            acc = stk[sp] / acc
+        elif op == 36:  # stkpowacc
+            sp -= 1
+            acc = _pow(stk[sp], acc)
+        elif op == 37:  # stkatan2acc
+            sp -= 1
+            acc = math.atan2(stk[sp], acc)
+        elif op == 38:  # stkminacc
+            sp -= 1
+            acc = min(stk[sp], acc)
+        elif op == 39:  # stkmaxacc
+            sp -= 1
+            acc = max(stk[sp], acc)
+        elif op == 41:  # cube
+            acc = acc * acc * acc
+        elif op == 42:  # quart
+            acc = (acc * acc) * (acc * acc)
+        elif op == 43:  # neg
+            acc = -acc
+        elif op == 46:  # tan
+            acc = math.tan(acc)
+        elif op == 47:  # exp
+            acc = math.exp(acc)
+        elif op == 48:  # log
+            acc = math.log(acc)
+        elif op == 49:  # sqrt
+            acc = math.sqrt(acc)
+        elif op == 50:  # abs
+            acc = abs(acc)
+        elif op == 51:  # tanh
+            acc = math.tanh(acc)
+        elif op == 52:  # sinh
+            acc = math.sinh(acc)
+        elif op == 53:  # cosh
+            acc = math.cosh(acc)
+        elif op == 54:  # atan
+            acc = math.atan(acc)
+        else:  # sign
+            acc = _sign(acc)
 
-
-@_inline
-def _rare_op(op, stk, sp):
-    """The less frequent operators: ``(value on top, new stack pointer)``."""
-    if op == 14 or (op >= 31 and op <= 33):  # two operands
-        sp -= 1
-        r = stk[sp]
-        left = stk[sp - 1]
-        if op == 14:
-            return _pow(left, r), sp
-        if op == 31:
-            return math.atan2(left, r), sp
-        if op == 32:
-            return min(left, r), sp
-        return max(left, r), sp
-    w = stk[sp - 1]
-    if op == 16:
-        v = w * w * w
-    elif op == 17:
-        v = (w * w) * (w * w)
-    elif op == 22:
-        v = math.tan(w)
-    elif op == 23:
-        v = math.exp(w)
-    elif op == 24:
-        v = math.log(w)
-    elif op == 25:
-        v = math.sqrt(w)
-    elif op == 26:
-        v = abs(w)
-    elif op == 27:
-        v = math.tanh(w)
-    elif op == 28:
-        v = math.sinh(w)
-    elif op == 29:
-        v = math.cosh(w)
-    elif op == 30:
-        v = math.atan(w)
-    else:
-        v = _sign(w)
-    return v, sp
+    return acc
 
 
 @_inline
@@ -119,9 +179,15 @@ def psi_all(t, x, u, out, it, ft, meta, stk):
     (``PlantTables.stack_size``)."""
     for s in range(meta.shape[0]):
         M, io, stride, fo, npar, po, n_ops, depth = meta[s]
+        const = n_ops == 1 and it[po] == 0  # one parameter (psi_{i,1} = 0 ...): no program
+        a = it[po + 1]
         for r in prange(M):  # parallel in the *_par twins
             k = io + r * stride
-            out[it[k]] = _run_program(t, x, u, it, ft, po, n_ops, k, fo + r * npar, stk, r * depth)
+            q = fo + r * npar
+            if const:
+                out[it[k]] = ft[q + a]
+            else:
+                out[it[k]] = _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, r * depth)
 
 
 @_inline
