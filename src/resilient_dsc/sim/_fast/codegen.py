@@ -74,7 +74,7 @@ _ARITH = ("+", "-", "*", "/")
 
 
 def _opcodes() -> dict[str, int]:
-    names = ["push_P", "push_X", "push_R", "push_t", "push_u", "store", "sin_X", "cos_X"]
+    names = ["push_P", "push_X", "push_R", "push_t", "push_u", "store", "push_T"]
     names += [f"acc{b}{k}" for k in _LEAVES for b in _ARITH]  # acc = acc op leaf
     names += [f"{k}{b}acc" for k in _LEAVES for b in _ARITH]  # acc = leaf op acc
     names += [f"stk{b}acc" for b in (*_ARITH, "pow", "atan2", "min", "max")]
@@ -88,8 +88,9 @@ def _opcodes() -> dict[str, int]:
 #: and loads a leaf (a parameter ``P``, a state slot ``X`` of the member's index row, a
 #: register ``R`` holding a common sub-expression, ``t``, the own input ``u``); ``acc+P`` is
 #: ``acc = acc + parameter``, ``P-acc`` is ``acc = parameter - acc``, ``stk*acc`` pops the
-#: left operand; ``store`` copies ``acc`` into a register; ``sin_X``/``cos_X`` push the sine or
-#: cosine of a state; the functions and literal powers act on ``acc``.
+#: left operand; ``store`` copies ``acc`` into a register; ``push_T`` pushes the sine or cosine
+#: of a state from the plant's *trig table* (each ``sin x_k`` / ``cos x_k`` any program names is
+#: computed once per call, before the programs run); the functions and powers act on ``acc``.
 OPCODES: dict[str, int] = _opcodes()
 _FUNCS = {"log": "log", "ln": "log"}
 
@@ -103,6 +104,8 @@ class ShapeGroup:
     n_foreign: int
     n_params: int
     slots: tuple[str, ...] = ()  #: canonical state of each state slot (``_o1``, ``_r0``, ``_f0``)
+    trig: tuple[tuple[str, str], ...] = ()  #: ``(sin|cos, state slot)`` of each trig-table read
+    kind: int = 0  #: 0 a program; 1, 2: the trig table's sines, cosines (rows: place, state)
     ints: list[list[int]] = field(default_factory=list)  #: per member: out, sub, states...
     floats: list[list[float]] = field(default_factory=list)  #: per member: parameters
 
@@ -196,6 +199,8 @@ class _Emitter:
         self.reg: dict[int, int] = {}  # node id -> register, once computed
         self.n_regs = 0
         self.reg_ops: list[int] = []  # positions of the operators that name a register
+        self.trig: list[tuple[str, str]] = []  # (sin|cos, state slot) read from the trig table
+        self.trig_ops: list[int] = []  # positions of the push_T operators
         self.sp = self.depth = 0
         root = _strip(tree)
         self._count(root)
@@ -234,6 +239,8 @@ class _Emitter:
     def _op(self, name: str, arg: int = 0, push: int = 0) -> None:
         if name.endswith("R") or name.startswith("R") or name == "store":
             self.reg_ops.append(len(self.code))  # its register: placed above the stack
+        elif name == "push_T":
+            self.trig_ops.append(len(self.code))  # its row entry: after the state slots
         self.code.extend((OPCODES[name], arg))
         self.sp += push
         self.depth = max(self.depth, self.sp)
@@ -292,7 +299,10 @@ class _Emitter:
         elif isinstance(e, Call):
             arg = self._operand(kids[0])
             if e.func in ("sin", "cos") and arg is not None and arg[0] == "X":
-                self._op(f"{e.func}_X", arg[1], 1)
+                key = (e.func, self.slots[arg[1]])
+                if key not in self.trig:
+                    self.trig.append(key)
+                self._op("push_T", self.trig.index(key), 1)
             else:
                 self._emit(kids[0])
                 self._op(_FUNCS.get(e.func, e.func))
@@ -304,17 +314,20 @@ class _Emitter:
             self._op("store", self.n_regs)
             self.n_regs += 1
 
-    def program(self) -> tuple[tuple[int, ...], int, tuple[str, ...]]:
-        """``(code, slots per member, state slots)``: the stack, then the registers."""
+    def program(self) -> tuple[tuple[int, ...], int, tuple[str, ...], tuple[tuple[str, str], ...]]:
+        """``(code, slots per member, state slots, trig reads)``: see :func:`program`."""
         code = list(self.code)
         for c in self.reg_ops:  # a member's slice: its stack, then its registers
             code[c + 1] += self.depth
-        return tuple(code), self.n_regs + self.depth, tuple(self.slots)
+        for c in self.trig_ops:  # a member's row: its states, then its trig-table places
+            code[c + 1] += len(self.slots)
+        return tuple(code), self.n_regs + self.depth, tuple(self.slots), tuple(self.trig)
 
 
-def program(tree: Expr, fuse: bool = True) -> tuple[tuple[int, ...], int, tuple[str, ...]]:
-    """Program of a canonical tree for the accumulator machine: ``(code, depth, state slots)``
-    (``depth``: stack plus register slots per member; slot names in order of first use).
+def program(tree: Expr, fuse: bool = True) -> tuple:
+    """Program of a canonical tree for the accumulator machine: ``(code, depth, state slots,
+    trig reads)`` (``depth``: stack plus register slots per member; slot names in order of
+    first use; trig reads ``(sin|cos, slot)``, each a place in the member's row)).
     ``fuse=False`` gives the plain postfix program of the same tree (loads, then operators on
     the stack: the reference the tests hold the fused programs to, bit for bit)."""
     return _Emitter(tree, fuse).program()
@@ -396,14 +409,29 @@ def _state_index(slot: str, c: _Canon, out: int, base: int) -> int:
 
 
 def _group(groups: dict, tree: Expr, c: _Canon, out: int, sub: int, base: int, fuse: bool):
-    """Add one member (canonical ``tree``, its ``_Canon``) to the group of its shape."""
+    """Add one member (canonical ``tree``, its ``_Canon``) to the group of its shape; its row
+    names the trig-table entries it reads (``groups[None]``: (sin|cos, state) -> place)."""
     key = shape_key(tree)
     g = groups.get(key)
     if g is None:
-        code, depth, slots = program(tree, fuse)
-        g = groups[key] = ShapeGroup(code, depth, len(c.foreign), len(c.params), slots)
-    g.ints.append([out, sub, *(_state_index(s, c, out, base) for s in g.slots)])
+        code, depth, slots, trig = program(tree, fuse)
+        g = groups[key] = ShapeGroup(code, depth, len(c.foreign), len(c.params), slots, trig)
+    states = [_state_index(s, c, out, base) for s in g.slots]
+    table = groups.setdefault(None, {})
+    places = [table.setdefault((f, states[g.slots.index(s)]), len(table)) for f, s in g.trig]
+    g.ints.append([out, sub, *states, *places])
     g.floats.append(c.params)
+
+
+def _with_trig_table(groups: dict) -> list[ShapeGroup]:
+    """The trig table (its sines, then its cosines: rows ``place, state``), then the groups."""
+    table = groups.pop(None, {})
+    head = []
+    for kind, func in ((1, "sin"), (2, "cos")):
+        rows = [[place, k] for (f, k), place in table.items() if f == func]
+        if rows:
+            head.append(ShapeGroup((), 0, 0, 0, kind=kind, ints=rows, floats=[[]] * len(rows)))
+    return head + list(groups.values())
 
 
 def psi_groups(plant: Plant, fuse: bool = True) -> list[ShapeGroup]:
@@ -415,7 +443,7 @@ def psi_groups(plant: Plant, fuse: bool = True) -> list[ShapeGroup]:
         for j, e in enumerate(s.psi):
             c = _Canon(i, off, j + 1)
             _group(groups, c(e), c, off[i - 1] + j, i - 1, off[i - 1], fuse)
-    return list(groups.values())
+    return _with_trig_table(groups)
 
 
 def phi_groups(plant: Plant, fuse: bool = True) -> list[ShapeGroup]:
@@ -425,18 +453,19 @@ def phi_groups(plant: Plant, fuse: bool = True) -> list[ShapeGroup]:
     for i, s in enumerate(plant.subsystems, 1):
         c = _Canon(i, off)
         _group(groups, c(s.sensitivity), c, i - 1, i - 1, off[i - 1], fuse)
-    return list(groups.values())
+    return _with_trig_table(groups)
 
 
 #: columns of ``PlantTables.meta``: members, member-table offset and stride in ``it``,
-#: parameter offset and count in ``ft``, program offset and length (pairs) in ``it``, depth
-META_COLUMNS = ("members", "io", "stride", "fo", "n_params", "po", "n_ops", "depth")
+#: parameter offset and count in ``ft``, program offset and length (pairs) in ``it``, depth,
+#: kind (0 a program; 1, 2 the sines, cosines of the trig table: rows ``place, state``)
+META_COLUMNS = ("members", "io", "stride", "fo", "n_params", "po", "n_ops", "depth", "kind")
 
 
 @dataclass(frozen=True)
 class PlantTables:
     """Flat tables the evaluator reads: ``it`` ints (programs, then member tables), ``ft``
-    floats (parameters), ``meta`` (groups, 8): see :data:`META_COLUMNS`."""
+    floats (parameters), ``meta`` (groups, 9): see :data:`META_COLUMNS`."""
 
     it: np.ndarray
     ft: np.ndarray
@@ -444,9 +473,13 @@ class PlantTables:
 
     @property
     def stack_size(self) -> int:
-        """Stack slots for every member of the largest group at once (the evaluator's
-        scratch, ``System.stack``)."""
-        return int((self.meta[:, 0] * self.meta[:, 7]).max()) if self.meta.shape[0] else 1
+        """Scratch of the evaluator (``System.stack``): the trig table, then a slice for
+        every member of the largest group at once."""
+        m = self.meta
+        if not m.shape[0]:
+            return 1
+        table = int(m[m[:, 8] != 0, 0].sum())
+        return table + max(1, int((m[:, 0] * m[:, 7]).max()))
 
 
 def tables(groups: list[ShapeGroup]) -> PlantTables:
@@ -458,8 +491,9 @@ def tables(groups: list[ShapeGroup]) -> PlantTables:
     floats, meta = [], []
     for g, po in zip(groups, prog_at, strict=True):
         stride = len(g.ints[0])
+        depth = max(g.depth, 1) if g.kind == 0 else 0
         meta.append((len(g.ints), len(ints), stride, len(floats), g.n_params, po))
-        meta[-1] += (len(g.program) // 2, max(g.depth, 1))
+        meta[-1] += (len(g.program) // 2, depth, g.kind)
         for row in g.ints:
             ints.extend(row)
         for row in g.floats:

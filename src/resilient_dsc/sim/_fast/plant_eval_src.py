@@ -34,58 +34,54 @@ def _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, sb):
         a = it[c + 1]
         c += 2
         # one flat dispatch; the operators of the shipped examples and the ring first
-        if op == 22:  # P*acc
+        if op == 21:  # P*acc
             acc = ft[q + a] * acc
-        elif op == 34:  # stk*acc
+        elif op == 33:  # stk*acc
             sp -= 1
             acc = stk[sp] * acc
-        elif op == 32:  # stk+acc
+        elif op == 31:  # stk+acc
             sp -= 1
             acc = stk[sp] + acc
         elif op == 0:  # push_P
             stk[sp] = acc
             sp += 1
             acc = ft[q + a]
-        elif op == 6:  # sin_X
+        elif op == 6:  # push_T
             stk[sp] = acc
             sp += 1
-            acc = math.sin(x[it[kx + a]])
-        elif op == 7:  # cos_X
-            stk[sp] = acc
-            sp += 1
-            acc = math.cos(x[it[kx + a]])
+            acc = stk[it[kx + a]]
         elif op == 1:  # push_X
             stk[sp] = acc
             sp += 1
             acc = x[it[kx + a]]
-        elif op == 14:  # acc*X
+        elif op == 13:  # acc*X
             acc = acc * x[it[kx + a]]
         elif op == 3:  # push_t
             stk[sp] = acc
             sp += 1
             acc = t
-        elif op == 20:  # P+acc
+        elif op == 19:  # P+acc
             acc = ft[q + a] + acc
-        elif op == 10:  # acc*P
+        elif op == 9:  # acc*P
             acc = acc * ft[q + a]
-        elif op == 8:  # acc+P
+        elif op == 7:  # acc+P
             acc = acc + ft[q + a]
         elif op == 5:  # store
             stk[sb + a] = acc
-        elif op == 30:  # R*acc
+        elif op == 29:  # R*acc
             acc = stk[sb + a] * acc
-        elif op == 33:  # stk-acc
+        elif op == 32:  # stk-acc
             sp -= 1
             acc = stk[sp] - acc
-        elif op == 17:  # acc-R
+        elif op == 16:  # acc-R
             acc = acc - stk[sb + a]
-        elif op == 44:  # sin
+        elif op == 43:  # sin
             acc = math.sin(acc)
-        elif op == 45:  # cos
+        elif op == 44:  # cos
             acc = math.cos(acc)
-        elif op == 40:  # sqr
+        elif op == 39:  # sqr
             acc = acc * acc
-        elif op == 26:  # X*acc
+        elif op == 25:  # X*acc
             acc = x[it[kx + a]] * acc
         elif op == 2:  # push_R
             stk[sp] = acc
@@ -95,76 +91,76 @@ def _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, sb):
             stk[sp] = acc
             sp += 1
             acc = u[it[k + 1]]
-        elif op == 9:  # acc-P
+        elif op == 8:  # acc-P
             acc = acc - ft[q + a]
-        elif op == 11:  # acc/P
+        elif op == 10:  # acc/P
             acc = acc / ft[q + a]
-        elif op == 12:  # acc+X
+        elif op == 11:  # acc+X
             acc = acc + x[it[kx + a]]
-        elif op == 13:  # acc-X
+        elif op == 12:  # acc-X
             acc = acc - x[it[kx + a]]
-        elif op == 15:  # acc/X
+        elif op == 14:  # acc/X
             acc = acc / x[it[kx + a]]
-        elif op == 16:  # acc+R
+        elif op == 15:  # acc+R
             acc = acc + stk[sb + a]
-        elif op == 18:  # acc*R
+        elif op == 17:  # acc*R
             acc = acc * stk[sb + a]
-        elif op == 19:  # acc/R
+        elif op == 18:  # acc/R
             acc = acc / stk[sb + a]
-        elif op == 21:  # P-acc
+        elif op == 20:  # P-acc
             acc = ft[q + a] - acc
-        elif op == 23:  # P/acc
+        elif op == 22:  # P/acc
             acc = ft[q + a] / acc
-        elif op == 24:  # X+acc
+        elif op == 23:  # X+acc
             acc = x[it[kx + a]] + acc
-        elif op == 25:  # X-acc
+        elif op == 24:  # X-acc
             acc = x[it[kx + a]] - acc
-        elif op == 27:  # X/acc
+        elif op == 26:  # X/acc
             acc = x[it[kx + a]] / acc
-        elif op == 28:  # R+acc
+        elif op == 27:  # R+acc
             acc = stk[sb + a] + acc
-        elif op == 29:  # R-acc
+        elif op == 28:  # R-acc
             acc = stk[sb + a] - acc
-        elif op == 31:  # R/acc
+        elif op == 30:  # R/acc
             acc = stk[sb + a] / acc
-        elif op == 35:  # stk/acc
+        elif op == 34:  # stk/acc
             sp -= 1
             acc = stk[sp] / acc
-        elif op == 36:  # stkpowacc
+        elif op == 35:  # stkpowacc
             sp -= 1
             acc = _pow(stk[sp], acc)
-        elif op == 37:  # stkatan2acc
+        elif op == 36:  # stkatan2acc
             sp -= 1
             acc = math.atan2(stk[sp], acc)
-        elif op == 38:  # stkminacc
+        elif op == 37:  # stkminacc
             sp -= 1
             acc = min(stk[sp], acc)
-        elif op == 39:  # stkmaxacc
+        elif op == 38:  # stkmaxacc
             sp -= 1
             acc = max(stk[sp], acc)
-        elif op == 41:  # cube
+        elif op == 40:  # cube
             acc = acc * acc * acc
-        elif op == 42:  # quart
+        elif op == 41:  # quart
             acc = (acc * acc) * (acc * acc)
-        elif op == 43:  # neg
+        elif op == 42:  # neg
             acc = -acc
-        elif op == 46:  # tan
+        elif op == 45:  # tan
             acc = math.tan(acc)
-        elif op == 47:  # exp
+        elif op == 46:  # exp
             acc = math.exp(acc)
-        elif op == 48:  # log
+        elif op == 47:  # log
             acc = math.log(acc)
-        elif op == 49:  # sqrt
+        elif op == 48:  # sqrt
             acc = math.sqrt(acc)
-        elif op == 50:  # abs
+        elif op == 49:  # abs
             acc = abs(acc)
-        elif op == 51:  # tanh
+        elif op == 50:  # tanh
             acc = math.tanh(acc)
-        elif op == 52:  # sinh
+        elif op == 51:  # sinh
             acc = math.sinh(acc)
-        elif op == 53:  # cosh
+        elif op == 52:  # cosh
             acc = math.cosh(acc)
-        elif op == 54:  # atan
+        elif op == 53:  # atan
             acc = math.atan(acc)
         else:  # sign
             acc = _sign(acc)
@@ -173,12 +169,37 @@ def _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, sb):
 
 
 @_inline
+def _trig_table(x, it, meta, stk):
+    """The sines and cosines of states the programs read (``stk[place]``); returns the size
+    of the table, where the members' slices start."""
+    base = 0
+    for s in range(meta.shape[0]):
+        M, io, stride, kind = meta[s, 0], meta[s, 1], meta[s, 2], meta[s, 8]
+        if kind == 1:
+            for r in prange(M):
+                k = io + r * stride
+                stk[it[k]] = math.sin(x[it[k + 1]])
+        elif kind == 2:
+            for r in prange(M):
+                k = io + r * stride
+                stk[it[k]] = math.cos(x[it[k + 1]])
+        else:
+            break  # the table comes first
+        base += M
+    return base
+
+
+@_inline
 def psi_all(t, x, u, out, it, ft, meta, stk):
     """``out[k] = psi_k(t, x, u)`` for every member of every group (overwrites ``out``);
-    ``stk`` holds a stack slice for every member of the largest group
+    ``stk`` holds the trig table and a slice for every member of the largest group
     (``PlantTables.stack_size``)."""
+    base = _trig_table(x, it, meta, stk)
     for s in range(meta.shape[0]):
-        M, io, stride, fo, npar, po, n_ops, depth = meta[s]
+        if meta[s, 8] != 0:
+            continue
+        M, io, stride, fo, npar = meta[s, 0], meta[s, 1], meta[s, 2], meta[s, 3], meta[s, 4]
+        po, n_ops, depth = meta[s, 5], meta[s, 6], meta[s, 7]
         const = n_ops == 1 and it[po] == 0  # one parameter (psi_{i,1} = 0 ...): no program
         a = it[po + 1]
         for r in prange(M):  # parallel in the *_par twins
@@ -187,14 +208,15 @@ def psi_all(t, x, u, out, it, ft, meta, stk):
             if const:
                 out[it[k]] = ft[q + a]
             else:
-                out[it[k]] = _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, r * depth)
+                out[it[k]] = _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, base + r * depth)
 
 
 @_inline
 def phi_all(t, phi, it, ft, meta, stk):
     """``phi[i] = phi_i(t)`` for every subsystem (its program reads ``t`` and numbers only)."""
     for s in range(meta.shape[0]):
-        M, io, stride, fo, npar, po, n_ops, depth = meta[s]
+        M, io, stride, fo, npar = meta[s, 0], meta[s, 1], meta[s, 2], meta[s, 3], meta[s, 4]
+        po, n_ops, depth = meta[s, 5], meta[s, 6], meta[s, 7]
         for r in prange(M):
             k = io + r * stride
             q = fo + r * npar
@@ -204,4 +226,8 @@ def phi_all(t, phi, it, ft, meta, stk):
 @_jit
 def _psi_call(t, x, u, out, it, ft, meta):
     """:func:`psi_all` behind a real call (tests of the evaluator)."""
-    psi_all(t, x, u, out, it, ft, meta, np.empty(max(1, (meta[:, 0] * meta[:, 7]).max())))
+    table = 0
+    for s in range(meta.shape[0]):
+        if meta[s, 8] != 0:
+            table += meta[s, 0]
+    psi_all(t, x, u, out, it, ft, meta, np.empty(table + max(1, (meta[:, 0] * meta[:, 7]).max())))
