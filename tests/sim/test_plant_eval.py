@@ -176,3 +176,24 @@ def test_compiled_rhs_is_bit_identical_to_postfix_programs(name):
         for a, b in zip(got, want, strict=True):
             assert np.array_equal(a, b, equal_nan=True)
         assert np.all(np.isfinite(got[0]))
+
+
+def test_phi_is_cached_by_t_under_the_tag_of_its_tables():
+    """``_phi`` reads phi_i(t) back from the tail of the stack only for the same ``t`` and the
+    tag of the same phi tables (a stale tail of another plant never matches)."""
+    sc = load_scenario("example2")
+    prep = prepare(sc.plant, resolve_gains(sc, None))
+    S, mod, N = prep.S, prep.plant.module, sc.plant.N
+    X = mod.initial_state(S, prep.x0, 0.0)
+    dX, u, phi = np.empty_like(X), np.zeros(N), np.zeros(N)
+    mod._outputs_call(0.5, X, dX, S, u, phi)
+    fresh = phi.copy()
+    c0 = S.stack.size - N - 2
+    assert S.stack[c0] == 0.5 and S.stack[c0 + 1] == S.phi_floats[-1] >= 2.0
+    assert np.array_equal(S.stack[c0 + 2 :], fresh)
+    S.stack[c0 + 2 :] = 7.0  # a planted value is read back at the same t and tag ...
+    mod._outputs_call(0.5, X, dX, S, u, phi)
+    assert np.all(phi == 7.0)
+    S.stack[c0 + 1] = 2.5  # ... but not under another tag
+    mod._outputs_call(0.5, X, dX, S, u, phi)
+    assert np.array_equal(phi, fresh)

@@ -19,6 +19,7 @@ no N x N matrix exists — and a ring of 10^4 identical pendulums is one program
 
 from __future__ import annotations
 
+import hashlib
 import re
 from dataclasses import dataclass, field
 
@@ -474,12 +475,15 @@ class PlantTables:
     @property
     def stack_size(self) -> int:
         """Scratch of the evaluator (``System.stack``): the trig table, then a slice for
-        every member of the largest group at once."""
+        every member of the largest group at once; and a tail of ``members + 2`` slots the
+        evaluator never touches, the driver's cache of phi_i(t) (``_phi``: t, the tag of the
+        phi tables, N values; N <= the members of either table)."""
         m = self.meta
         if not m.shape[0]:
-            return 1
-        table = int(m[m[:, 8] != 0, 0].sum())
-        return table + max(1, int((m[:, 0] * m[:, 7]).max()))
+            return 3
+        program = m[:, 8] == 0
+        table = int(m[~program, 0].sum())
+        return table + max(1, int((m[:, 0] * m[:, 7]).max())) + int(m[program, 0].sum()) + 2
 
 
 def tables(groups: list[ShapeGroup]) -> PlantTables:
@@ -498,8 +502,13 @@ def tables(groups: list[ShapeGroup]) -> PlantTables:
             ints.extend(row)
         for row in g.floats:
             floats.extend(row)
-    return PlantTables(
-        np.asarray(ints if ints else [0], dtype=np.int64),
-        np.asarray(floats if floats else [0.0], dtype=np.float64),
-        np.asarray(meta, dtype=np.int64).reshape(-1, len(META_COLUMNS)),
-    )
+    it = np.asarray(ints if ints else [0], dtype=np.int64)
+    meta = np.asarray(meta, dtype=np.int64).reshape(-1, len(META_COLUMNS))
+    return PlantTables(it, np.asarray([*floats, _tag(it, floats, meta)]), meta)
+
+
+def _tag(it: np.ndarray, floats: list[float], meta: np.ndarray) -> float:
+    """A number in [2, 3) that names the tables' content (the last entry of ``ft``, read by
+    no program): a cached phi_i(t) is valid only under the tag of the tables that made it."""
+    h = hashlib.sha256(it.tobytes() + np.asarray(floats, float).tobytes() + meta.tobytes())
+    return 2.0 + (int.from_bytes(h.digest()[:8], "little") >> 12) / 2.0**52

@@ -58,8 +58,27 @@ def _run_system(S, cp, ph):
 
 @_inline
 def _phi(t, S, phi):
-    """phi_i(t) of (1), with the per-subsystem override ``S.phi_overrides`` (batch variations)."""
-    phi_all(t, phi, S.phi_ints, S.phi_floats, S.phi_meta, S.stack)
+    """phi_i(t) of (1), with the per-subsystem override ``S.phi_overrides`` (batch variations).
+
+    The scenario's phi_i(t) (before the overrides) is cached by ``t`` in the tail of
+    ``S.stack`` (``[t, tag, phi_1..phi_N]``, see ``PlantTables.stack_size``): the integrators
+    call the RHS at one ``t`` several times (LSODA's corrector and Jacobian columns, the
+    Rosenbrock Jacobian), and the values read back are the very doubles computed before. The
+    tag (the last entry of ``S.phi_floats``, a number >= 2 naming the phi tables) keeps a stale
+    tail of another plant's stack (``np.empty``) from ever matching."""
+    stk = S.stack
+    N = S.phi_overrides.shape[0]
+    c0 = stk.size - N - 2
+    tag = S.phi_floats[S.phi_floats.size - 1]
+    if stk[c0] == t and stk[c0 + 1] == tag:
+        for i in range(N):
+            phi[i] = stk[c0 + 2 + i]
+    else:
+        phi_all(t, phi, S.phi_ints, S.phi_floats, S.phi_meta, stk)
+        stk[c0] = t
+        stk[c0 + 1] = tag
+        for i in range(N):
+            stk[c0 + 2 + i] = phi[i]
     ph = S.phi_overrides
     for i in range(phi.size):
         if ph[i, 0] == 1.0:
