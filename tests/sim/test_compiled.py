@@ -274,7 +274,9 @@ def _expressions(draw, depth=0):
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(_expressions(), st.floats(-2, 2), st.floats(-2, 2), st.floats(-2, 2), st.floats(-3, 3))
 def test_evaluator_matches_the_reference_interpreter(text, x11, x12, x21, u1):
-    """psi_{1,2} as a program on the compiled evaluator == expr.evaluate (same IEEE ops)."""
+    """psi_{1,2} as a program on the compiled evaluator == expr.evaluate (same IEEE ops), and
+    its fused program (registers, leaf operands, the trig table) == its plain postfix
+    program bit for bit (more in test_plant_eval.py)."""
     from resilient_dsc.scenarios.expr import evaluate
     from resilient_dsc.sim.compiled import compile_plant
 
@@ -293,6 +295,10 @@ def test_evaluator_matches_the_reference_interpreter(text, x11, x12, x21, u1):
     out = np.full(4, np.nan)
     t = 0.3
     cp.module._psi_call(t, x, u, out, cp.psi.it, cp.psi.ft, cp.psi.meta)
+    plain = codegen.tables(codegen.psi_groups(sc.plant, fuse=False))
+    out_plain = np.full(4, np.nan)
+    cp.module._psi_call(t, x, u, out_plain, plain.it, plain.ft, plain.meta)
+    assert np.array_equal(out, out_plain, equal_nan=True), text  # fused == postfix, bitwise
     env = {"x1_1": x11, "x1_2": x12, "x2_1": x21, "x2_2": 0.0, "u1": u1, "t": t}
     got = out[1]
     try:
