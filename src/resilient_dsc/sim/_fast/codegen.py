@@ -6,10 +6,11 @@ text) is *canonicalised*: its numbers become parameter slots ``_p0, _p1, ...`` (
 becomes ``_o1``, its other own states ``x_{i,m}`` are addressed *relative to the output*
 ``x_{i,j}`` (slot ``_r{m-j}``, so ``a*x_{i,j}`` has one shape for every j), its own input
 ``_u`` and the first states of other subsystems ``_f0, _f1, ...`` in order of first
-appearance. Expressions with the same canonical form share one *program* (postfix opcodes,
-see :data:`OPCODES`) and one group of members, each with an output index, its subsystem, its
-state offset, the indices of its foreign first states (an *index table*) and its numbers (a
-*parameter table*). The evaluator (``plant_eval_src.py``) is plant-independent source, compiled
+appearance. Expressions with the same canonical form share one *program* (for an
+accumulator machine, see :data:`OPCODES` and :class:`_Emitter`) and one group of members, each
+with an output index, its subsystem, the plant-state indices of the states it reads and its
+places in the plant's *trig table* (an *index table*) and its numbers (a *parameter
+table*). The evaluator (``plant_eval_src.py``) is plant-independent source, compiled
 once with the integrators, so a new plant, a new expression shape or a changed number never
 recompiles anything: the plant is data.
 
@@ -101,7 +102,7 @@ class ShapeGroup:
     """Members sharing one canonical expression: its program, their index and parameter tables."""
 
     program: tuple[int, ...]  #: flat (opcode, argument) pairs of the accumulator machine
-    depth: int  #: slots the program needs per member: registers, then the stack
+    depth: int  #: slots the program needs per member: its stack, then its registers
     n_foreign: int
     n_params: int
     slots: tuple[str, ...] = ()  #: canonical state of each state slot (``_o1``, ``_r0``, ``_f0``)

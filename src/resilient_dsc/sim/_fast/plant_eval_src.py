@@ -211,9 +211,13 @@ def psi_all(t, x, u, out, it, ft, meta, stk):
                 out[it[k]] = _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, base + r * depth)
 
 
-@_inline
+@_jit
 def phi_all(t, phi, it, ft, meta, stk):
-    """``phi[i] = phi_i(t)`` for every subsystem (its program reads ``t`` and numbers only)."""
+    """``phi[i] = phi_i(t)`` for every subsystem (its program reads ``t`` and numbers only).
+
+    A real call (serial, also in the parallel twins), compiled once for the engine: the
+    machine inlined at each of the driver's phi sites (the RHS, the outputs, the initial
+    state, the sampled loop) cost more compile time than the call costs at run time."""
     for s in range(meta.shape[0]):
         M, io, stride, fo, npar = meta[s, 0], meta[s, 1], meta[s, 2], meta[s, 3], meta[s, 4]
         po, n_ops, depth = meta[s, 5], meta[s, 6], meta[s, 7]
