@@ -65,15 +65,19 @@ def test_interconnection_is_sparse_and_one_shape():
     sc = pendulum_ring(N)
     psi = codegen.psi_groups(sc.plant)
     phi = codegen.phi_groups(sc.plant)
-    assert len(psi) == 2 and len(phi) == 1  # whatever N is
-    coupled = next(g for g in psi if g.n_foreign == 2)
+    programs = [g for g in psi if g.kind == 0]  # besides: the trig table (sines, cosines)
+    assert len(programs) == 2 and len(phi) == 1  # whatever N is
+    coupled = next(g for g in programs if g.n_foreign == 2)
     assert len(coupled.ints) == N
-    # member i reads exactly its two neighbours' first states
+    # member i reads exactly its own and its two neighbours' first states
     offs = sc.plant.offsets
+    assert coupled.slots == ("_o1", "_f0", "_f1")
     for i, row in enumerate(coupled.ints):
-        assert row[3:] == [offs[(i - 1) % N], offs[(i + 1) % N]]
+        assert row[2:5] == [offs[i], offs[(i - 1) % N], offs[(i + 1) % N]]
+    # the trig table: sin and cos of each x_{i,1}, once for all members
+    assert sorted(len(g.ints) for g in psi if g.kind != 0) == [N, N]
     tables = codegen.tables(psi)
-    assert tables.it.size < 10 * N  # linear in N: no N x N structure
+    assert tables.it.size < 20 * N  # linear in N: no N x N structure
 
 
 def test_ring_registry_and_errors():
