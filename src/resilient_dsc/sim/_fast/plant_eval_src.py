@@ -14,9 +14,13 @@ read back from a register (:class:`.codegen._Emitter`: every operation of the ex
 performed once, with the same operands in the same order, so the value is bit-identical to a
 plain postfix evaluation). Each group of members shares one program and reads, per member
 ``r``, its index row ``it[io + r * stride :]`` = ``out, subsystem, states of its state
-slots...`` and its parameters ``ft[fo + r * n_params :]``. Every member evaluates on its own
-slice of one stack, ``depth`` slots: its stack, then its registers (so the members of a group
-may run in parallel in the driver's twins).
+slots..., places of its trig-table reads...`` and its parameters ``ft[fo + r * n_params :]``.
+The scratch ``stk`` holds first the *trig table* (every ``sin x_k``/``cos x_k`` a psi program
+reads, computed once per call by :func:`_trig_table`), then one slice of ``depth`` slots per
+member (its stack, then its registers: the members of a group may run in parallel in the
+driver's twins); its last ``members + 2`` slots are the driver's phi cache (``_phi``).
+The dispatch is one flat ``if`` chain over every opcode, inlined where ``psi_all`` is (the
+RHS); ``phi_all`` is a real call, compiled once.
 """
 
 
