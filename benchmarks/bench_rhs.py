@@ -7,8 +7,7 @@ of the outputs (phi, controllers, saturation: ``_outputs_call``), of phi_i(t) al
 (``psi_all``) and of the rest (the chain x_{i,j+1}, u_i and the saturation: whole - outputs
 - psi), each the best of 5 repeats of a compiled loop of calls at X(0) (``t`` moves by 1e-9
 per call, so the cache of phi_i(t) never hits). Each part is a real call with the system
-``S`` as argument, which costs ``call`` (an empty function of the same arguments: in the
-integrators the RHS is inlined and pays none of it).
+``S`` as argument, a cost the integrators, which inline the RHS, do not pay.
 """
 
 from __future__ import annotations
@@ -45,10 +44,6 @@ def _components(mod):
     phi_fn, ctrl_fn, psi_fn = mod._phi, mod._controllers, mod.psi_all
 
     @numba.njit
-    def call_only(t, X, dX, S, u, phi):
-        pass
-
-    @numba.njit
     def phi_only(t, X, dX, S, u, phi):
         phi_fn(t, S, phi)
 
@@ -66,7 +61,6 @@ def _components(mod):
         "phi": phi_only,
         "controllers": controllers_only,
         "psi": psi_only,
-        "call": call_only,
     }
 
 
@@ -101,7 +95,7 @@ def main(argv: list[str]) -> None:
         print(
             f"{sc.name:>12}: {n:5d} states  RHS {ns['rhs']:8.1f} ns  outputs {ns['outputs']:8.1f}"
             f" (phi {ns['phi']:7.1f}, controllers {ns['controllers']:7.1f})"
-            f"  psi {ns['psi']:8.1f}  chain {rest:6.1f}  (call {ns['call']:5.1f})"
+            f"  psi {ns['psi']:8.1f}  chain {rest:6.1f}"
         )
 
 
