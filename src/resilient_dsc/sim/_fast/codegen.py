@@ -6,10 +6,11 @@ text) is *canonicalised*: its numbers become parameter slots ``_p0, _p1, ...`` (
 becomes ``_o1``, its other own states ``x_{i,m}`` are addressed *relative to the output*
 ``x_{i,j}`` (slot ``_r{m-j}``, so ``a*x_{i,j}`` has one shape for every j), its own input
 ``_u`` and the first states of other subsystems ``_f0, _f1, ...`` in order of first
-appearance. Expressions with the same canonical form share one *program* (postfix opcodes,
-see :data:`OPCODES`) and one group of members, each with an output index, its subsystem, its
-state offset, the indices of its foreign first states (an *index table*) and its numbers (a
-*parameter table*). The evaluator (``plant_eval_src.py``) is plant-independent source, compiled
+appearance. Expressions with the same canonical form share one *program* (for an
+accumulator machine, see :data:`OPCODES` and :class:`_Emitter`) and one group of members, each
+with an output index, its subsystem, the plant-state indices of the states it reads and its
+places in the plant's *trig table* (an *index table*) and its numbers (a *parameter
+table*). The evaluator (``plant_eval_src.py``) is plant-independent source, compiled
 once with the integrators, so a new plant, a new expression shape or a changed number never
 recompiles anything: the plant is data.
 
@@ -19,6 +20,7 @@ no N x N matrix exists — and a ring of 10^4 identical pendulums is one program
 
 from __future__ import annotations
 
+import hashlib
 import re
 from dataclasses import dataclass, field
 
@@ -30,12 +32,11 @@ from ...scenarios.expr import Binary, Call, Expr, Num, Unary, Var, evaluate
 _STATE = re.compile(r"^x(\d+)_(\d+)$")
 
 
-#: opcodes of a program: loads push one value (their argument: a relative state offset, a
-#: foreign slot or a parameter slot), operators pop their operands and push the result;
-#: ``sqr/cube/quart`` are ``**`` with a literal exponent 2, 3, 4 (``x*x``, ``x*x*x``,
-#: ``(x*x)*(x*x)``), ``pow`` any other (real power: NaN for a negative base and a fractional
-#: exponent). The evaluator in ``plant_eval_src.py`` uses the same numbers.
-OPCODES: dict[str, int] = {
+#: opcodes of the canonical postfix form that keys a *shape* (:func:`shape_key`): loads push
+#: one value (their argument: a relative state offset, a foreign slot or a parameter slot),
+#: operators pop their operands and push the result; ``sqr/cube/quart`` are ``**`` with a
+#: literal exponent 2, 3, 4, ``pow`` any other.
+SHAPE_OPCODES: dict[str, int] = {
     "t": 0,
     "_u": 1,
     "_o1": 2,
@@ -70,51 +71,63 @@ OPCODES: dict[str, int] = {
 }
 _LITERAL_POWERS = {2.0: "sqr", 3.0: "cube", 4.0: "quart"}
 
+_LEAVES = ("P", "X", "R")  #: operand kinds of the fused operators: parameter, state, register
+_ARITH = ("+", "-", "*", "/")
+
+
+def _opcodes() -> dict[str, int]:
+    names = ["push_P", "push_X", "push_R", "push_t", "push_u", "store", "push_T"]
+    names += [f"acc{b}{k}" for k in _LEAVES for b in _ARITH]  # acc = acc op leaf
+    names += [f"{k}{b}acc" for k in _LEAVES for b in _ARITH]  # acc = leaf op acc
+    names += [f"stk{b}acc" for b in (*_ARITH, "pow", "atan2", "min", "max")]
+    names += ["sqr", "cube", "quart", "neg", "sin", "cos", "tan", "exp", "log", "sqrt"]
+    names += ["abs", "tanh", "sinh", "cosh", "atan", "sign"]
+    return {n: c for c, n in enumerate(names)}
+
+
+#: opcodes of an executable program (numbers used by ``plant_eval_src.py``): an accumulator
+#: machine. ``acc`` holds the value on top, ``push_*`` moves ``acc`` onto the member's stack
+#: and loads a leaf (a parameter ``P``, a state slot ``X`` of the member's index row, a
+#: register ``R`` holding a common sub-expression, ``t``, the own input ``u``); ``acc+P`` is
+#: ``acc = acc + parameter``, ``P-acc`` is ``acc = parameter - acc``, ``stk*acc`` pops the
+#: left operand; ``store`` copies ``acc`` into a register; ``push_T`` pushes the sine or cosine
+#: of a state from the plant's *trig table* (each ``sin x_k`` / ``cos x_k`` any program names is
+#: computed once per call, before the programs run); the functions and powers act on ``acc``.
+OPCODES: dict[str, int] = _opcodes()
+_FUNCS = {"log": "log", "ln": "log"}
+
 
 @dataclass
 class ShapeGroup:
     """Members sharing one canonical expression: its program, their index and parameter tables."""
 
-    program: tuple[int, ...]  #: flat (opcode, argument) pairs, postfix order
-    depth: int  #: stack slots the program needs
+    program: tuple[int, ...]  #: flat (opcode, argument) pairs of the accumulator machine
+    depth: int  #: slots the program needs per member: its stack, then its registers
     n_foreign: int
     n_params: int
-    ints: list[list[int]] = field(default_factory=list)  #: per member: out, sub, base, f...
+    slots: tuple[str, ...] = ()  #: canonical state of each state slot (``_o1``, ``_r0``, ``_f0``)
+    trig: tuple[tuple[str, str], ...] = ()  #: ``(sin|cos, state slot)`` of each trig-table read
+    kind: int = 0  #: 0 a program; 1, 2: the trig table's sines, cosines (rows: place, state)
+    ints: list[list[int]] = field(default_factory=list)  #: per member: out, sub, states...
     floats: list[list[float]] = field(default_factory=list)  #: per member: parameters
 
 
-def program(tree: Expr) -> tuple[tuple[int, ...], int]:
-    """Postfix program ``(opcode, argument)*`` of a canonical tree and its stack depth.
-
-    Operands are pushed left to right, so the evaluator performs the reference path's
-    operations in the same order (:func:`~resilient_dsc.scenarios.expr.evaluate`).
-    """
+def shape_key(tree: Expr) -> tuple[int, ...]:
+    """Canonical postfix form of a canonical tree: the key of its shape (group)."""
     code: list[int] = []
-    depth = 0
-    top = 0
-
-    def push(op: str, arg: int = 0) -> None:
-        nonlocal depth, top
-        code.extend((OPCODES[op], arg))
-        top += 1
-        depth = max(depth, top)
-
-    def apply(op: str, arity: int) -> None:
-        nonlocal top
-        code.extend((OPCODES[op], 0))
-        top -= arity - 1
 
     def walk(e: Expr) -> None:
         if isinstance(e, Var):
             name = e.name
             if name in ("t", "_u", "_o1"):
-                push(name)
+                code.extend((SHAPE_OPCODES[name], 0))
             elif name.startswith("_r"):
-                push("rel", -int(name[3:]) if name[2] == "m" else int(name[2:]))
+                rel = -int(name[3:]) if name[2] == "m" else int(name[2:])
+                code.extend((SHAPE_OPCODES["rel"], rel))
             elif name.startswith("_f"):
-                push("foreign", int(name[2:]))
+                code.extend((SHAPE_OPCODES["foreign"], int(name[2:])))
             elif name.startswith("_p"):
-                push("param", int(name[2:]))
+                code.extend((SHAPE_OPCODES["param"], int(name[2:])))
             else:
                 raise ValueError(f"unexpected slot {name!r} in a canonical expression")
         elif isinstance(e, Num):
@@ -122,25 +135,204 @@ def program(tree: Expr) -> tuple[tuple[int, ...], int]:
         elif isinstance(e, Unary):
             walk(e.operand)
             if e.op == "-":
-                apply("neg", 1)
+                code.extend((SHAPE_OPCODES["neg"], 0))
         elif isinstance(e, Binary):
             if e.op == "**" and isinstance(e.right, Num):  # literal 1..4 (see _Canon)
                 walk(e.left)
                 if e.right.value != 1.0:
-                    apply(_LITERAL_POWERS[e.right.value], 1)
+                    code.extend((SHAPE_OPCODES[_LITERAL_POWERS[e.right.value]], 0))
                 return
             walk(e.left)
             walk(e.right)
-            apply("pow" if e.op == "**" else e.op, 2)
+            code.extend((SHAPE_OPCODES["pow" if e.op == "**" else e.op], 0))
         elif isinstance(e, Call):
             for a in e.args:
                 walk(a)
-            apply(e.func, len(e.args))
+            code.extend((SHAPE_OPCODES[e.func], 0))
         else:
             raise TypeError(f"unknown expression node {e!r}")
 
     walk(tree)
-    return tuple(code), depth
+    return tuple(code)
+
+
+def _strip(e: Expr) -> Expr:
+    """``e`` without the no-op nodes (unary ``+``, ``** 1``): the nodes the program evaluates."""
+    while True:
+        if isinstance(e, Unary) and e.op != "-":
+            e = e.operand
+        elif isinstance(e, Binary) and e.op == "**" and isinstance(e.right, Num):
+            if e.right.value != 1.0:
+                return e
+            e = e.left
+        else:
+            return e
+
+
+def _children(e: Expr) -> tuple[Expr, ...]:
+    if isinstance(e, Unary):
+        return (_strip(e.operand),)
+    if isinstance(e, Binary):
+        if e.op == "**" and isinstance(e.right, Num):
+            return (_strip(e.left),)
+        return (_strip(e.left), _strip(e.right))
+    if isinstance(e, Call):
+        return tuple(_strip(a) for a in e.args)
+    return ()
+
+
+class _Emitter:
+    """One canonical tree as a program of the accumulator machine (:data:`OPCODES`).
+
+    Every operation of the tree is performed once, with the same operands in the same order,
+    so the value is bit-identical to a plain postfix evaluation: a repeated sub-expression
+    (same canonical form, such as ``sin(x_{i,1})`` in Example 2) is computed once and read
+    back from a register (the same IEEE operations give the same double), and an operator
+    whose operand is a leaf reads it directly instead of from the stack.
+    """
+
+    def __init__(self, tree: Expr, fuse: bool = True):
+        self.fuse = fuse  # False: a plain postfix program (no registers, no fused operands)
+        self.ids: dict[tuple, int] = {}  # hash-consing: node key -> id
+        self.uses: dict[int, int] = {}  # uses of each node id when a repeat is not re-entered
+        self.node_id: dict[int, int] = {}  # id(node) -> node id
+        self.code: list[int] = []
+        self.slots: list[str] = []
+        self.reg: dict[int, int] = {}  # node id -> register, once computed
+        self.n_regs = 0
+        self.reg_ops: list[int] = []  # positions of the operators that name a register
+        self.trig: list[tuple[str, str]] = []  # (sin|cos, state slot) read from the trig table
+        self.trig_ops: list[int] = []  # positions of the push_T operators
+        self.sp = self.depth = 0
+        root = _strip(tree)
+        self._count(root)
+        self._emit(root)
+
+    def _key(self, e: Expr) -> int:
+        nid = self.node_id.get(id(e))
+        if nid is None:
+            if isinstance(e, Var):
+                key: tuple = ("v", e.name)
+            elif isinstance(e, Unary):
+                key = ("neg", self._key(_children(e)[0]))
+            elif isinstance(e, Binary):
+                op = e.op if not isinstance(e.right, Num) else f"**{e.right.value}"
+                key = (op, *(self._key(c) for c in _children(e)))
+            elif isinstance(e, Call):
+                key = (_FUNCS.get(e.func, e.func), *(self._key(c) for c in _children(e)))
+            else:
+                raise TypeError(f"unknown expression node {e!r}")
+            nid = self.ids.setdefault(key, len(self.ids))
+            self.node_id[id(e)] = nid
+        return nid
+
+    def _count(self, root: Expr) -> None:
+        """Uses of every sub-expression, a repeat not entered (its inside is computed once)."""
+        seen: set[int] = set()
+        todo = [root]
+        while todo:
+            node = todo.pop()
+            nid = self._key(node)
+            self.uses[nid] = self.uses.get(nid, 0) + 1
+            if nid not in seen:
+                seen.add(nid)
+                todo.extend(_children(node))
+
+    def _op(self, name: str, arg: int = 0, push: int = 0) -> None:
+        if name.endswith("R") or name.startswith("R") or name == "store":
+            self.reg_ops.append(len(self.code))  # its register: placed above the stack
+        elif name == "push_T":
+            self.trig_ops.append(len(self.code))  # its row entry: after the state slots
+        self.code.extend((OPCODES[name], arg))
+        self.sp += push
+        self.depth = max(self.depth, self.sp)
+
+    def _leaf(self, e: Expr) -> tuple[str, int] | None:
+        """``(kind, argument)`` if ``e`` is read directly: a parameter, a state, a register."""
+        if isinstance(e, Var):
+            if e.name.startswith("_p"):
+                return "P", int(e.name[2:])
+            if e.name.startswith(("_o", "_r", "_f")):
+                if e.name not in self.slots:
+                    self.slots.append(e.name)
+                return "X", self.slots.index(e.name)
+            return None
+        r = self.reg.get(self._key(e))
+        return None if r is None else ("R", r)
+
+    def _operand(self, e: Expr) -> tuple[str, int] | None:
+        """The leaf an operator reads directly (none in a plain postfix program)."""
+        return self._leaf(e) if self.fuse else None
+
+    def _emit(self, e: Expr) -> None:
+        """Code that pushes ``acc`` and leaves the value of ``e`` in ``acc`` (net: one push)."""
+        leaf = self._leaf(e)
+        if leaf is not None:
+            self._op(f"push_{leaf[0]}", leaf[1], 1)
+            return
+        if isinstance(e, Var):  # t or the own input
+            self._op("push_t" if e.name == "t" else "push_u", 0, 1)
+            return
+        kids = _children(e)
+        if isinstance(e, Binary) and e.op in _ARITH:
+            left, right = kids
+            ll = self._operand(left)
+            if ll is not None and self._operand(right) is None:
+                self._emit(right)  # reading the leaf after it changes nothing (no effects)
+                self._op(f"{ll[0]}{e.op}acc", ll[1])
+            else:
+                self._emit(left)
+                rl = self._operand(right)  # a register may hold it now (computed in ``left``)
+                if rl is not None:
+                    self._op(f"acc{e.op}{rl[0]}", rl[1])
+                else:
+                    self._emit(right)
+                    self._op(f"stk{e.op}acc", 0, -1)
+        elif isinstance(e, Binary) and isinstance(e.right, Num):  # a literal power 2..4
+            self._emit(kids[0])
+            self._op(_LITERAL_POWERS[e.right.value])
+        elif isinstance(e, Binary | Call) and len(kids) == 2:  # pow, atan2, min, max
+            self._emit(kids[0])
+            self._emit(kids[1])
+            self._op("stkpowacc" if isinstance(e, Binary) else f"stk{e.func}acc", 0, -1)
+        elif isinstance(e, Unary):
+            self._emit(kids[0])
+            self._op("neg")
+        elif isinstance(e, Call):
+            arg = self._operand(kids[0])
+            if e.func in ("sin", "cos") and arg is not None and arg[0] == "X":
+                key = (e.func, self.slots[arg[1]])
+                if key not in self.trig:
+                    self.trig.append(key)
+                self._op("push_T", self.trig.index(key), 1)
+            else:
+                self._emit(kids[0])
+                self._op(_FUNCS.get(e.func, e.func))
+        else:
+            raise TypeError(f"unknown expression node {e!r}")
+        nid = self._key(e)
+        if self.fuse and self.uses[nid] > 1:  # needed again: keep it in a register
+            self.reg[nid] = self.n_regs
+            self._op("store", self.n_regs)
+            self.n_regs += 1
+
+    def program(self) -> tuple[tuple[int, ...], int, tuple[str, ...], tuple[tuple[str, str], ...]]:
+        """``(code, slots per member, state slots, trig reads)``: see :func:`program`."""
+        code = list(self.code)
+        for c in self.reg_ops:  # a member's slice: its stack, then its registers
+            code[c + 1] += self.depth
+        for c in self.trig_ops:  # a member's row: its states, then its trig-table places
+            code[c + 1] += len(self.slots)
+        return tuple(code), self.n_regs + self.depth, tuple(self.slots), tuple(self.trig)
+
+
+def program(tree: Expr, fuse: bool = True) -> tuple:
+    """Program of a canonical tree for the accumulator machine: ``(code, depth, state slots,
+    trig reads)`` (``depth``: stack plus register slots per member; slot names in order of
+    first use; trig reads ``(sin|cos, slot)``, each a place in the member's row)).
+    ``fuse=False`` gives the plain postfix program of the same tree (loads, then operators on
+    the stack: the reference the tests hold the fused programs to, bit for bit)."""
+    return _Emitter(tree, fuse).program()
 
 
 class _Canon:
@@ -209,46 +401,73 @@ class _Canon:
         return f"_f{self.foreign.index(k)}"
 
 
-def psi_groups(plant: Plant) -> list[ShapeGroup]:
-    """Group every psi_{i,j} of ``plant`` by canonical shape (order of first appearance)."""
+def _state_index(slot: str, c: _Canon, out: int, base: int) -> int:
+    """Plant-state index of a canonical state slot of a member with output ``out``."""
+    if slot == "_o1":
+        return base
+    if slot.startswith("_f"):
+        return c.foreign[int(slot[2:])]
+    return out + (-int(slot[3:]) if slot[2] == "m" else int(slot[2:]))
+
+
+def _group(groups: dict, tree: Expr, c: _Canon, out: int, sub: int, base: int, fuse: bool):
+    """Add one member (canonical ``tree``, its ``_Canon``) to the group of its shape; its row
+    names the trig-table entries it reads (``groups[None]``: (sin|cos, state) -> place)."""
+    key = shape_key(tree)
+    g = groups.get(key)
+    if g is None:
+        code, depth, slots, trig = program(tree, fuse)
+        g = groups[key] = ShapeGroup(code, depth, len(c.foreign), len(c.params), slots, trig)
+    states = [_state_index(s, c, out, base) for s in g.slots]
+    table = groups.setdefault(None, {})
+    places = [table.setdefault((f, states[g.slots.index(s)]), len(table)) for f, s in g.trig]
+    g.ints.append([out, sub, *states, *places])
+    g.floats.append(c.params)
+
+
+def _with_trig_table(groups: dict) -> list[ShapeGroup]:
+    """The trig table (its sines, then its cosines: rows ``place, state``), then the groups."""
+    table = groups.pop(None, {})
+    head = []
+    for kind, func in ((1, "sin"), (2, "cos")):
+        rows = [[place, k] for (f, k), place in table.items() if f == func]
+        if rows:
+            head.append(ShapeGroup((), 0, 0, 0, kind=kind, ints=rows, floats=[[]] * len(rows)))
+    return head + list(groups.values())
+
+
+def psi_groups(plant: Plant, fuse: bool = True) -> list[ShapeGroup]:
+    """Group every psi_{i,j} of ``plant`` by canonical shape (order of first appearance);
+    ``fuse=False``: plain postfix programs (see :func:`program`)."""
     off = plant.offsets
     groups: dict[tuple[int, ...], ShapeGroup] = {}
     for i, s in enumerate(plant.subsystems, 1):
         for j, e in enumerate(s.psi):
             c = _Canon(i, off, j + 1)
-            code, depth = program(c(e))
-            g = groups.get(code)
-            if g is None:
-                g = groups[code] = ShapeGroup(code, depth, len(c.foreign), len(c.params))
-            g.ints.append([off[i - 1] + j, i - 1, off[i - 1], *c.foreign])
-            g.floats.append(c.params)
-    return list(groups.values())
+            _group(groups, c(e), c, off[i - 1] + j, i - 1, off[i - 1], fuse)
+    return _with_trig_table(groups)
 
 
-def phi_groups(plant: Plant) -> list[ShapeGroup]:
-    """Group every phi_i(t) of ``plant`` by canonical shape."""
+def phi_groups(plant: Plant, fuse: bool = True) -> list[ShapeGroup]:
+    """Group every phi_i(t) of ``plant`` by canonical shape (``fuse``: see :func:`program`)."""
     groups: dict[tuple[int, ...], ShapeGroup] = {}
     off = plant.offsets  # a property computing a cumsum: once, not per subsystem
     for i, s in enumerate(plant.subsystems, 1):
         c = _Canon(i, off)
-        code, depth = program(c(s.sensitivity))
-        g = groups.get(code)
-        if g is None:
-            g = groups[code] = ShapeGroup(code, depth, 0, len(c.params))
-        g.ints.append([i - 1])
-        g.floats.append(c.params)
-    return list(groups.values())
+        _group(groups, c(s.sensitivity), c, i - 1, i - 1, off[i - 1], fuse)
+    return _with_trig_table(groups)
 
 
 #: columns of ``PlantTables.meta``: members, member-table offset and stride in ``it``,
-#: parameter offset and count in ``ft``, program offset and length (pairs) in ``it``, depth
-META_COLUMNS = ("members", "io", "stride", "fo", "n_params", "po", "n_ops", "depth")
+#: parameter offset and count in ``ft``, program offset and length (pairs) in ``it``, depth,
+#: kind (0 a program; 1, 2 the sines, cosines of the trig table: rows ``place, state``)
+META_COLUMNS = ("members", "io", "stride", "fo", "n_params", "po", "n_ops", "depth", "kind")
 
 
 @dataclass(frozen=True)
 class PlantTables:
     """Flat tables the evaluator reads: ``it`` ints (programs, then member tables), ``ft``
-    floats (parameters), ``meta`` (groups, 8): see :data:`META_COLUMNS`."""
+    floats (parameters), ``meta`` (groups, 9): see :data:`META_COLUMNS`."""
 
     it: np.ndarray
     ft: np.ndarray
@@ -256,9 +475,16 @@ class PlantTables:
 
     @property
     def stack_size(self) -> int:
-        """Stack slots for every member of the largest group at once (the evaluator's
-        scratch, ``System.stack``)."""
-        return int((self.meta[:, 0] * self.meta[:, 7]).max()) if self.meta.shape[0] else 1
+        """Scratch of the evaluator (``System.stack``): the trig table, then a slice for
+        every member of the largest group at once; and a tail of ``members + 2`` slots the
+        evaluator never touches, the driver's cache of phi_i(t) (``_phi``: t, the tag of the
+        phi tables, N values; N <= the members of either table)."""
+        m = self.meta
+        if not m.shape[0]:
+            return 3
+        program = m[:, 8] == 0
+        table = int(m[~program, 0].sum())
+        return table + max(1, int((m[:, 0] * m[:, 7]).max())) + int(m[program, 0].sum()) + 2
 
 
 def tables(groups: list[ShapeGroup]) -> PlantTables:
@@ -270,14 +496,20 @@ def tables(groups: list[ShapeGroup]) -> PlantTables:
     floats, meta = [], []
     for g, po in zip(groups, prog_at, strict=True):
         stride = len(g.ints[0])
+        depth = max(g.depth, 1) if g.kind == 0 else 0
         meta.append((len(g.ints), len(ints), stride, len(floats), g.n_params, po))
-        meta[-1] += (len(g.program) // 2, max(g.depth, 1))
+        meta[-1] += (len(g.program) // 2, depth, g.kind)
         for row in g.ints:
             ints.extend(row)
         for row in g.floats:
             floats.extend(row)
-    return PlantTables(
-        np.asarray(ints if ints else [0], dtype=np.int64),
-        np.asarray(floats if floats else [0.0], dtype=np.float64),
-        np.asarray(meta, dtype=np.int64).reshape(-1, len(META_COLUMNS)),
-    )
+    it = np.asarray(ints if ints else [0], dtype=np.int64)
+    meta = np.asarray(meta, dtype=np.int64).reshape(-1, len(META_COLUMNS))
+    return PlantTables(it, np.asarray([*floats, _tag(it, floats, meta)]), meta)
+
+
+def _tag(it: np.ndarray, floats: list[float], meta: np.ndarray) -> float:
+    """A number in [2, 3) that names the tables' content (the last entry of ``ft``, read by
+    no program): a cached phi_i(t) is valid only under the tag of the tables that made it."""
+    h = hashlib.sha256(it.tobytes() + np.asarray(floats, float).tobytes() + meta.tobytes())
+    return 2.0 + (int.from_bytes(h.digest()[:8], "little") >> 12) / 2.0**52
