@@ -460,8 +460,21 @@ def phi_groups(plant: Plant, fuse: bool = True) -> list[ShapeGroup]:
 
 #: columns of ``PlantTables.meta``: members, member-table offset and stride in ``it``,
 #: parameter offset and count in ``ft``, program offset and length (pairs) in ``it``, depth,
-#: kind (0 a program; 1, 2 the sines, cosines of the trig table: rows ``place, state``)
-META_COLUMNS = ("members", "io", "stride", "fo", "n_params", "po", "n_ops", "depth", "kind")
+#: kind (0 a program; 1, 2 the sines, cosines of the trig table: rows ``place, state``) and
+#: the number of state slots of a member row (``out, sub, states..., trig places...``; read by
+#: the Jacobian's pattern, :mod:`.sparsity`, not by the evaluator)
+META_COLUMNS = (
+    "members",
+    "io",
+    "stride",
+    "fo",
+    "n_params",
+    "po",
+    "n_ops",
+    "depth",
+    "kind",
+    "n_states",
+)
 
 
 @dataclass(frozen=True)
@@ -498,7 +511,7 @@ def tables(groups: list[ShapeGroup]) -> PlantTables:
         stride = len(g.ints[0])
         depth = max(g.depth, 1) if g.kind == 0 else 0
         meta.append((len(g.ints), len(ints), stride, len(floats), g.n_params, po))
-        meta[-1] += (len(g.program) // 2, depth, g.kind)
+        meta[-1] += (len(g.program) // 2, depth, g.kind, len(g.slots) if g.kind == 0 else 0)
         for row in g.ints:
             ints.extend(row)
         for row in g.floats:

@@ -13,9 +13,9 @@ controller states) read only
 * subsystem ``i``'s own plant and controller states: psi_{i,j} may read any x_{i,m} and its
   own input ``u_i``; the chain x_{i,j}' = x_{i,j+1} + ... and x_{i,n_i}' = u_i + ...; the
   controller of ``i`` reads y_i = phi_i(t) x_{i,1} and its own state (phi_i depends on t only);
-* the first states x_{l,1} of the other subsystems its psi_{i,j} name (the foreign entries of
-  the member index rows of :class:`.codegen.PlantTables`: ``out, subsystem, own offset,
-  foreign first states...``).
+* the first states x_{l,1} of the other subsystems its psi_{i,j} name (the state slots of
+  the member index rows of :class:`.codegen.PlantTables`: ``out, subsystem, states...,
+  trig places...``, the number of state slots in the ``n_states`` column of ``meta``).
 
 So the pattern of a row block is the block's own columns plus its named foreign first
 states: a superset of the true dependence (in sampled-data hold mode the controller rows are
@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .codegen import PlantTables
+from .codegen import META_COLUMNS, PlantTables
 
 
 @dataclass(frozen=True)
@@ -63,13 +63,22 @@ def _owners(sysint: np.ndarray) -> np.ndarray:
 
 
 def _foreign_pairs(psi: PlantTables) -> tuple[np.ndarray, np.ndarray]:
-    """``(subsystems, foreign first states)`` named by the psi members (one entry a name)."""
+    """``(subsystems, plant states)`` read by the psi members (one entry a state slot of a
+    member row ``out, sub, states..., trig places...``; the trig table's own rows read only
+    states that a member names too): own states and the foreign first states."""
     subs, cols = [np.empty(0, dtype=np.int64)], [np.empty(0, dtype=np.int64)]
-    for M, io, stride, *_ in psi.meta.tolist():
-        if stride > 3 and M > 0:
+    col = {name: k for k, name in enumerate(META_COLUMNS)}
+    for row in psi.meta.tolist():
+        M, io, stride, k = (
+            row[col["members"]],
+            row[col["io"]],
+            row[col["stride"]],
+            row[col["n_states"]],
+        )
+        if row[col["kind"]] == 0 and k > 0 and M > 0:
             tab = psi.it[io : io + M * stride].reshape(M, stride)
-            subs.append(np.repeat(tab[:, 1], stride - 3))
-            cols.append(tab[:, 3:].ravel())
+            subs.append(np.repeat(tab[:, 1], k))
+            cols.append(tab[:, 2 : 2 + k].ravel())
     return np.concatenate(subs).astype(np.int64), np.concatenate(cols).astype(np.int64)
 
 
