@@ -806,17 +806,18 @@ def _rk_finish(t, C, F, W, tab):
     return
 
 
-#: the explicit pairs' stepper (names ``_drive`` calls -> functions)
-RK_STEPPER = {
-    "_stepper_work": _rk_work,
-    "_stepper_start": _rk_start,
-    "_stepper_step": _rk_step,
-    "_stepper_dense_prepare": _rk_dense_prepare,
-    "_stepper_dense": _rk_dense,
-    "_stepper_accepted": _rk_accepted,
-    "_stepper_finish": _rk_finish,
-}
+#: the parts of a stepper, in the order of the list above
+STEPPER_PARTS = ("work", "start", "step", "dense_prepare", "dense", "accepted", "finish")
 
+
+def _stepper(prefix):
+    """The stepper whose functions are ``_<prefix>_<part>``: the names ``_drive`` calls ->
+    those functions (the callees of its ``_twin``)."""
+    env = globals()
+    return {f"_stepper_{part}": env[f"_{prefix}_{part}"] for part in STEPPER_PARTS}
+
+
+RK_STEPPER = _stepper("rk")
 integrate_carry = _twin(_drive, "integrate_carry", _jit, **RK_STEPPER)
 
 

@@ -851,15 +851,7 @@ def _lsoda_finish(t, C, F, W, tab):
 
 
 #: the LSODA stepper of ``_drive``
-LSODA_STEPPER = {
-    "_stepper_work": _lsoda_work,
-    "_stepper_start": _lsoda_start,
-    "_stepper_step": _lsoda_step,
-    "_stepper_dense_prepare": _lsoda_dense_prepare,
-    "_stepper_dense": _lsoda_dense,
-    "_stepper_accepted": _lsoda_accepted,
-    "_stepper_finish": _lsoda_finish,
-}
+LSODA_STEPPER = _stepper("lsoda")
 
 lsoda_carry = _twin(_drive, "lsoda_carry", _jit, **LSODA_STEPPER)
 

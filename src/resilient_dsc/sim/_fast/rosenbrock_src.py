@@ -332,15 +332,7 @@ def _ros_finish(t, C, F, W, tab):
 
 
 #: the ROS34PW2 stepper of ``_drive``
-ROS_STEPPER = {
-    "_stepper_work": _ros_work,
-    "_stepper_start": _ros_start,
-    "_stepper_step": _ros_step,
-    "_stepper_dense_prepare": _ros_dense_prepare,
-    "_stepper_dense": _ros_dense,
-    "_stepper_accepted": _ros_accepted,
-    "_stepper_finish": _ros_finish,
-}
+ROS_STEPPER = _stepper("ros")
 
 rosenbrock_carry = _twin(_drive, "rosenbrock_carry", _jit, **ROS_STEPPER)
 
