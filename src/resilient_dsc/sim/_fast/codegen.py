@@ -485,9 +485,20 @@ class PlantTables:
     it: np.ndarray
     ft: np.ndarray
     meta: np.ndarray
+    #: what is derived from the tables once (the stack size, the Jacobian's colouring per
+    #: layout): a plant's tables are built once per process (``compile_plant``) and read
+    #: by every run
+    memo: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def stack_size(self) -> int:
+        """Scratch of the evaluator, ``System.stack`` (computed once: :meth:`_stack_size`)."""
+        size = self.memo.get("stack_size")
+        if size is None:
+            size = self.memo["stack_size"] = self._stack_size()
+        return size
+
+    def _stack_size(self) -> int:
         """Scratch of the evaluator (``System.stack``): the trig table, then a slice for
         every member of the largest group at once; and a tail of ``members + 2`` slots the
         evaluator never touches, the driver's cache of phi_i(t) (``_phi``: t, the tag of the

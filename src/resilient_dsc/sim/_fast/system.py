@@ -125,7 +125,12 @@ def system_tuple(
     umax = np.ascontiguousarray(umax, dtype=np.float64)
     hold = np.zeros(umax.size + 1) if hold is None else np.ascontiguousarray(hold, np.float64)
     stack = np.empty(max(psi.stack_size, phi.stack_size))
-    jac = jacobian_colouring(psi, lay.sysint, lay.n_states)
+    key = ("jacobian", lay.sysint.tobytes(), lay.n_states)
+    jac = psi.memo.get(key)
+    if jac is None:  # once per plant and layout (a few per process): the arrays are only read
+        if len(psi.memo) > 64:
+            psi.memo.clear()
+        jac = psi.memo[key] = jacobian_colouring(psi, lay.sysint, lay.n_states)
     return System(
         psi.it,
         psi.ft,
