@@ -16,7 +16,7 @@ from .robust_tune import tune
 from .scenarios import Scenario, ScenarioError, list_scenarios, load_scenario
 from .scenarios.ring import pendulum_ring
 from .sim import SimulationFailed, SimulationResult, choose_domination_L
-from .sim.batch import simulate_batch
+from .sim.batch import batch_method, simulate_batch
 from .sweep import sweep
 from .tune import TuneResult
 from .warm import warm_engine
@@ -34,6 +34,7 @@ __all__ = [
     "SimulationResult",
     "TuneResult",
     "__version__",
+    "batch_method",
     "check",
     "choose_domination_L",
     "export_fmu",

@@ -168,3 +168,41 @@ def test_in_process_sweep_equals_the_worker_tasks_and_resumes(tmp_path, capsys):
     assert pq.read_table(tmp_path / "c" / "results.parquet").num_rows == plan.n_units
     assert main([*argv, "--no-plots"]) == 0  # nothing left to run
     assert read_meta(tmp_path / "c")["sessions"][-1]["in_process"] is True
+
+
+def test_a_sweep_without_a_method_chooses_one_per_controller_once(tmp_path, monkeypatch):
+    """No method named: the driver makes the batch's choice once per controller over all the
+    sweep's points (LSODA's probe at most once each), records it in sweep.json, and every
+    task runs it: the rows equal those of the same sweep with that method named."""
+    import resilient_dsc.sim.batch as batch
+    from resilient_dsc.sweep import sweep
+    from resilient_dsc.sweep.store import read_meta
+
+    probes = []
+    real = batch._probe_multistep
+    monkeypatch.setattr(
+        batch, "_probe_multistep", lambda *a: probes.append(1) or real(*a), raising=True
+    )
+    grid = {"phi_amplitude": {"values": [0.2 + 0.1 * k for k in range(8)]}}
+    grid["phi_frequency"] = {"values": [1.0 + k for k in range(8)]}
+    data = {k: v for k, v in SPEC.items() if k not in ("method", "random", "grid")}
+    data.update(controllers=["proposed", "domination"], grid=grid, batch_size=16)
+    auto = sweep(data, out=tmp_path / "auto", workers=None, progress=False, plots=False)
+    chosen = read_meta(tmp_path / "auto")["methods"]
+    assert set(chosen) == {"proposed", "domination"} and len(probes) == 2
+    assert all(v["method"] in ("RK45", "LSODA") and v["choice"] for v in chosen.values())
+    for controller, v in chosen.items():
+        named = sweep(
+            {**data, "controllers": [controller], "method": v["method"]},
+            out=tmp_path / controller,
+            workers=None,
+            progress=False,
+            plots=False,
+        )
+        want = {r["run_id"]: r for r in named.to_pylist()}
+        for row in auto.to_pylist():
+            if row["controller"] == controller:
+                other = want[row["run_id"]]
+                assert {k: v for k, v in row.items() if k != "wall_s"} == {
+                    k: other[k] for k in row if k != "wall_s"
+                }

@@ -284,16 +284,9 @@ def simulate_batch(
     )
     choice = "as given"
     if method is None:  # simulate's automatic choice of the method: the same steps
-        method, why = _auto_method(scenario, controller, given)
-        big = (
-            backend == "compiled" and not return_trajectories and len(variations) >= PROBE_MIN_RUNS
+        method, why = _choose(
+            scenario, variations, controller, backend, workers, given, return_trajectories
         )
-        fixed_gains = not any("gains" in v for v in variations)  # LSODA's cost moves with them
-        if big and fixed_gains and method in PROBED:
-            given["method"] = method
-            method, why = _probe_multistep(
-                scenario, variations, controller, workers, given, method, why
-            )
         given["method"] = method
         choice = f"auto: {method}: {why}"
     if backend == "reference" or return_trajectories:
@@ -303,6 +296,40 @@ def simulate_batch(
     for run in runs:
         run["stats"].update(method=given["method"], choice=choice)
     return runs
+
+
+def batch_method(
+    scenario: Scenario | str,
+    variations: Sequence[Mapping[str, Any]],
+    *,
+    controller: str | None = None,
+    workers: int | None = None,
+    **settings: Any,
+) -> tuple[str, str]:
+    """``(method, why)``: the method a compiled :func:`simulate_batch` of ``variations`` with no
+    method named takes (``settings``: its ``horizon``, ``rtol``, ... keywords), so that a
+    caller splitting one study into many batches (a sweep's tasks) can choose once for all of
+    them; probing LSODA runs up to ``2 * PROBE_RUNS`` of the variations."""
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    variations = [check_variation(v, k) for k, v in enumerate(variations)]
+    given = dict.fromkeys(
+        ("horizon", "output_step", "rtol", "atol", "max_step", "divergence_bound", "max_nfev")
+    )
+    given.update(settings, method=None)
+    return _choose(scenario, variations, controller, "compiled", workers, given, False)
+
+
+def _choose(scenario, variations, controller, backend, workers, given, trajectories):
+    """simulate's choice for the base scenario, then LSODA's probe where it applies."""
+    method, why = _auto_method(scenario, controller, given)
+    big = backend == "compiled" and not trajectories and len(variations) >= PROBE_MIN_RUNS
+    fixed_gains = not any("gains" in v for v in variations)  # LSODA's cost moves with them
+    if big and fixed_gains and method in PROBED:
+        method, why = _probe_multistep(
+            scenario, variations, controller, workers, {**given, "method": method}, method, why
+        )
+    return method, why
 
 
 #: compiled batches of at least this many runs with no method named and no gain variations

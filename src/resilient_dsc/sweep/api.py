@@ -22,7 +22,7 @@ from .execute import (
 )
 from .plan import Plan, fingerprint, identity, make_plan, run_settings_of
 from .progress import Progress
-from .run import run_task
+from .run import choose_methods, run_task
 from .spec import SweepSpec, load_spec, spec_from_dict
 
 
@@ -210,6 +210,14 @@ def sweep(
     else:
         todo = [(p, c) for p, c in plan.units if (p.run_id, c) not in done]
         already = plan.n_units - len(todo)
+    if todo and plan.settings.backend == "compiled" and "method" not in dict(spec.solver):
+        # one integrator per controller for the whole sweep (kept across its sessions)
+        chosen = meta.get("methods") or choose_methods(
+            plan.base, list(plan.runs), list(spec.controllers), plan.settings
+        )
+        meta["methods"] = chosen
+        methods = tuple((c, v["method"]) for c, v in chosen.items())
+        plan = replace(plan, settings=replace(plan.settings, methods=methods))
     if todo or changed:
         out.mkdir(parents=True, exist_ok=True)
         sessions = meta.setdefault("sessions", [])

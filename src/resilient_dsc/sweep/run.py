@@ -64,6 +64,18 @@ class RunSettings:
     #: Numba threads of a compiled batch call: 1 on a Dask worker (a process per core),
     #: None in process (all cores: a sweep without Dask)
     threads: int | None = 1
+    #: (controller, method) chosen once for the whole sweep when the spec names no method
+    #: (:func:`choose_methods`), so that every task of a controller runs the same integrator
+    methods: tuple[tuple[str, str], ...] = ()
+
+    def solver_for(self, controller: str) -> dict[str, Any]:
+        """The solver keywords of ``controller``'s batches: the spec's, plus the method chosen
+        for the sweep when the spec names none."""
+        solver = dict(self.solver)
+        chosen = dict(self.methods).get(controller)
+        if chosen is not None and "method" not in solver:
+            solver["method"] = chosen
+        return solver
 
 
 @dataclass(frozen=True)
@@ -232,7 +244,7 @@ def run_one(
             backend=settings.backend,
             divergence_bound=settings.divergence_bound,
             max_nfev=settings.max_nfev,
-            **dict(settings.solver),
+            **settings.solver_for(controller),
         )
         metrics = aggregate(result.summary())
     except Exception as exc:  # a failed run is data, never a crashed sweep
@@ -303,22 +315,14 @@ def run_group(
 
     t0 = time.perf_counter()
     try:
-        # the first point's gains: a domination L given only by a gain.L axis is never None
-        gains0 = controller_gains(
-            base, controller, gain_overrides(points[0]), settings.domination_L
-        )
-        scenario = base.with_gains(gains0)
-        variations = [variation_of(base, p, controller, settings, gains0) for p in points]
+        scenario, variations = group_batch(base, points, controller, settings)
         results = simulate_batch(
             scenario,
             variations,
             backend="compiled",
             workers=settings.threads,
-            horizon=settings.horizon,
-            output_step=settings.output_step,
-            divergence_bound=settings.divergence_bound,
-            max_nfev=settings.max_nfev,
-            **dict(settings.solver),
+            **batch_settings(settings),
+            **settings.solver_for(controller),
         )
     except Exception:  # the per-run path words each run's failure
         return [run_one(base, p, controller, settings) for p in points]
@@ -326,6 +330,51 @@ def run_group(
     return [
         batch_row(p, controller, r, settings, wall) for p, r in zip(points, results, strict=True)
     ]
+
+
+def group_batch(
+    base: Scenario, points: list[RunPoint], controller: str, settings: RunSettings
+) -> tuple[Scenario, list[dict[str, Any]]]:
+    """The base scenario and the :func:`~resilient_dsc.sim.batch.simulate_batch` variations
+    of ``points`` under one controller (the first point's gains: a domination L given only
+    by a gain.L axis is never None)."""
+    gains0 = controller_gains(base, controller, gain_overrides(points[0]), settings.domination_L)
+    scenario = base.with_gains(gains0)
+    return scenario, [variation_of(base, p, controller, settings, gains0) for p in points]
+
+
+def batch_settings(settings: RunSettings) -> dict[str, Any]:
+    """The run keywords every batch of the sweep shares (besides the solver's)."""
+    return dict(
+        horizon=settings.horizon,
+        output_step=settings.output_step,
+        divergence_bound=settings.divergence_bound,
+        max_nfev=settings.max_nfev,
+    )
+
+
+def choose_methods(
+    base: Scenario, points: list[RunPoint], controllers: list[str], settings: RunSettings
+) -> dict[str, dict[str, str]]:
+    """``{controller: {"method", "choice"}}`` for a compiled sweep whose spec names no
+    method: the choice one batch of all its ``points`` would make
+    (:func:`~resilient_dsc.sim.batch.batch_method`: LSODA where, measured on a few of these
+    runs, it needs fewer right-hand-side calls), made once so that every task of a controller
+    runs the same integrator and no task pays a probe of its own."""
+    from ..sim.batch import batch_method
+
+    chosen = {}
+    for controller in controllers:
+        scenario, variations = group_batch(base, points, controller, settings)
+        method, why = batch_method(
+            scenario,
+            variations,
+            workers=settings.threads,
+            **batch_settings(settings),
+            **dict(settings.solver),
+        )
+        chosen[controller] = {"method": method, "choice": why}
+    return chosen
 
 
 def batch_row(
