@@ -460,11 +460,30 @@ C_STARTED, C_ROWS = 10, 11
 @_jit
 def new_carry(X0):
     """Carry ``(C, Y, F)`` of a run starting from the full closed-loop state ``X0``."""
-    C = np.zeros(12)
+    return _carry_slots(12), X0.copy(), np.empty(X0.size)
+
+
+@_inline
+def _carry_slots(size):
+    """The carry ``C`` of a run not yet started (no failure), with ``size`` slots (a
+    stepper's own slots follow the driver's)."""
+    C = np.zeros(size)
     C[C_FIDX] = -1.0
     C[C_FTIME] = math.nan
     C[C_FVAL] = math.nan
-    return C, X0.copy(), np.empty(X0.size)
+    return C
+
+
+@_inline
+def _clip_step(t, h_abs, max_step):
+    """``(h_abs, min_step)``: the step bounded by ``max_step`` and by SciPy's smallest step
+    at ``t`` (ten spacings of the floating-point numbers there)."""
+    min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+    if h_abs > max_step:
+        h_abs = max_step
+    elif h_abs < min_step:
+        h_abs = min_step
+    return h_abs, min_step
 
 
 # The one step loop. Every integrator of the engine (the explicit pairs here, ROS34PW2 in
@@ -648,11 +667,7 @@ def _rk_step(
     calls = 0
     rejected_steps = 0
     status, fidx, ftime, fval = ST_OK, -1, math.nan, math.nan
-    min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
-    if h_abs > max_step:
-        h_abs = max_step
-    elif h_abs < min_step:
-        h_abs = min_step
+    h_abs, min_step = _clip_step(t, h_abs, max_step)
     accepted = False
     rejected = False
     t_new = t

@@ -98,12 +98,7 @@ def _ms_layout(n):
 @_jit
 def new_carry_lsoda(X0):
     """Carry ``(C, Y, F)`` of an LSODA run from the full closed-loop state ``X0``."""
-    n = X0.size
-    C = np.zeros(LSODA_CARRY_SIZE)
-    C[C_FIDX] = -1.0
-    C[C_FTIME] = math.nan
-    C[C_FVAL] = math.nan
-    return C, X0.copy(), np.zeros(_ms_layout(n)[10])
+    return _carry_slots(LSODA_CARRY_SIZE), X0.copy(), np.zeros(_ms_layout(X0.size)[10])
 
 
 @_jit

@@ -45,10 +45,7 @@ ROS_CARRY_SIZE = 14
 def new_carry_rosenbrock(X0):
     """Carry ``(C, Y, F)`` of a Rosenbrock run from the full closed-loop state ``X0``."""
     n = X0.size
-    C = np.zeros(ROS_CARRY_SIZE)
-    C[C_FIDX] = -1.0
-    C[C_FTIME] = math.nan
-    C[C_FVAL] = math.nan
+    C = _carry_slots(ROS_CARRY_SIZE)
     C[C_JAGE] = -1.0  # no Jacobian yet
     return C, X0.copy(), np.zeros(n + n * n + n)
 
@@ -193,11 +190,7 @@ def _ros_step(
     if age < 0:  # (re)build W at the current point
         calls += _fd_jacobian(t, y, f, S, u, phi, Wj, ft, ytmp, K, rtol, atol)
         age = 0
-    min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
-    if h_abs > max_step:
-        h_abs = max_step
-    elif h_abs < min_step:
-        h_abs = min_step
+    h_abs, min_step = _clip_step(t, h_abs, max_step)
     accepted = False
     rejected = False
     t_new = t
