@@ -11,10 +11,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from .errors import InputError
-from .realloop import simulate_realloop
+from .realloop.simulate import effective_spec, run_realloop
 from .scenarios import Scenario
 from .sim.result import SimulationResult
-from .sim.simulate import BACKENDS, cached_scenario, simulate_loop
+from .sim.simulate import BACKENDS, cached_scenario, run_loop, run_settings
 
 
 def simulate(
@@ -50,15 +50,17 @@ def simulate(
     backend : {"reference", "compiled"}, optional
         ``"reference"``: SciPy method classes (see :mod:`resilient_dsc.sim.reference`), the
         oracle of the tests; ``"compiled"``: the same loop and laws compiled with Numba,
-        integrated by a Numba port of SciPy's RK23/RK45/DOP853, by the Rosenbrock-W method
-        ROS34PW2 or by a port of SciPy's LSODA (see :mod:`resilient_dsc.sim.compiled`).
+        integrated by a Numba port of SciPy's explicit pairs (RK23/RK45/DOP853, and Tsit5),
+        by the Rosenbrock-W method ROS34PW2 or by a port of SciPy's LSODA (see
+        :mod:`resilient_dsc.sim.compiled`; every method and its backends:
+        :mod:`resilient_dsc.integrators`).
         Unset: chosen automatically, see :func:`~resilient_dsc.sim.simulate.choose_path`
         (compiled whenever Numba is importable and the compiled path can run the request;
         ``result.stats["choice"]`` says what ran and why, ``result.stats["note"]`` why the
         reference path ran instead).
     method, rtol, atol, max_step : integrator settings (SciPy semantics). Unset values come
         from the scenario's ``[solver]`` table, then from
-        :class:`~resilient_dsc.sim.ReferenceOptions` (DOP853, rtol 1e-11, atol 1e-13); with
+        :class:`~resilient_dsc.sim.SolverOptions` (DOP853, rtol 1e-11, atol 1e-13); with
         ``backend`` and ``method`` both unset the method is chosen for the problem
         (:func:`~resilient_dsc.sim.simulate.choose_path`; rtol and atol still come from
         the call, then ``[solver]``).
@@ -90,10 +92,18 @@ def simulate(
     if backend is not None and backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     devices = dict(sample_period=sample_period, u_max=u_max, quantum=quantum, noise=noise)
-    common = dict(
-        controller=controller,
-        horizon=horizon,
-        output_step=output_step,
+    real = dict(scenario.options).get("realloop") is not None
+    if real or any(v is not None for v in devices.values()):
+        if signals is not None:
+            raise InputError("signals: a real-loop run stores every signal; omit signals")
+        spec = effective_spec(scenario, **devices)
+    else:
+        spec = None
+    # the one options value of the run: the call's settings, else [solver], else defaults
+    t_grid, opts = run_settings(
+        scenario,
+        horizon,
+        output_step,
         method=method,
         rtol=rtol,
         atol=atol,
@@ -101,12 +111,16 @@ def simulate(
         divergence_bound=divergence_bound,
         max_nfev=max_nfev,
     )
-    if dict(scenario.options).get("realloop") is not None or any(
-        v is not None for v in devices.values()
-    ):
-        if signals is not None:
-            raise InputError("signals: a real-loop run stores every signal; omit signals")
+    if spec is not None:
         # backend unset: the real loop's own default (realloop decides what it can compile)
-        chosen = {} if backend is None else {"backend": backend}
-        return simulate_realloop(scenario, **chosen, **common, **devices)
-    return simulate_loop(scenario, backend=backend, signals=signals, progress=progress, **common)
+        return run_realloop(scenario, spec, t_grid, opts, controller=controller, backend=backend)
+    return run_loop(
+        scenario,
+        t_grid,
+        opts,
+        method_given=method is not None,
+        controller=controller,
+        backend=backend,
+        signals=signals,
+        progress=progress,
+    )

@@ -16,9 +16,9 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..front import simulate
+from ..integrators import method_names, only_on
 from ..report import summary_table
 from ..scenarios import load_scenario
-from ..sim.reference import COMPILED_ONLY_METHODS, METHODS
 from ._args import positive
 
 NAME = "run"
@@ -61,9 +61,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--method",
-        choices=(*METHODS, *COMPILED_ONLY_METHODS),
+        choices=method_names(),
         help="integrator (default: chosen automatically, see stats.choice in summary.json; "
-        "ROS34PW2 runs on the compiled backend only)",
+        f"compiled backend only: {', '.join(only_on('compiled'))}; "
+        f"reference only: {', '.join(only_on('reference'))}; see docs/methods.md)",
     )
     p.add_argument("--rtol", type=positive, help="relative tolerance (default 1e-11)")
     p.add_argument("--atol", type=positive, help="absolute tolerance (default 1e-13)")

@@ -18,8 +18,10 @@ import time
 
 import numpy as np
 
+from ..integrators import reference_solver
 from ..sim.closed_loop import ClosedLoop
-from ..sim.reference import METHODS, RawTrajectory, ReferenceOptions, failure_record
+from ..sim.options import SolverOptions
+from ..sim.reference import RawTrajectory, failure_record
 from .options import RealLoopSpec
 from .sampled import SampledController
 
@@ -71,7 +73,7 @@ def sample_times(T: float, Ts: float) -> np.ndarray:
 
 
 def integrate_sampled(
-    loop: ClosedLoop, spec: RealLoopSpec, t_grid: np.ndarray, opts: ReferenceOptions
+    loop: ClosedLoop, spec: RealLoopSpec, t_grid: np.ndarray, opts: SolverOptions
 ) -> SampledTrajectory:
     """Sampled-data run of ``loop`` (plant + continuous controllers) with ``spec``'s devices.
 
@@ -121,7 +123,7 @@ def integrate_sampled(
     x = plant.x0.astype(float)
     filled = 0
     status, failure = "ok", None
-    method = METHODS[opts.method]
+    method = reference_solver(opts.method)
     bound = opts.divergence_bound
     start = time.perf_counter()
     steps = 0

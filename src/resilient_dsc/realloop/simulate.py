@@ -17,15 +17,18 @@ import numpy as np
 
 from ..control import DominationGains, make_controller
 from ..errors import InputError
+from ..integrators import method_names
 from ..scenarios import Scenario, load_scenario
+from ..sim.options import SolverOptions
 from ..sim.reference import integrate_reference
 from ..sim.result import SimulationResult
 from ..sim.simulate import assemble_result, resolve_gains, run_settings
 from .loop import DeviceClosedLoop, integrate_sampled
 from .options import RealLoopSpec, realloop_spec
 
-#: the explicit pairs the sampled loop integrates its hold intervals with (both backends)
-EXPLICIT_METHODS = ("RK23", "RK45", "DOP853")
+#: the explicit pairs the sampled loop integrates its hold intervals with (both backends):
+#: the registry's methods with the ``sampled`` capability
+EXPLICIT_METHODS = method_names("sampled")
 
 
 def ideal_scenario(scenario: Scenario) -> Scenario:
@@ -97,6 +100,20 @@ def simulate_realloop(
         divergence_bound=divergence_bound,
         max_nfev=max_nfev,
     )
+    return run_realloop(scenario, spec, t_grid, opts, controller=controller, backend=backend)
+
+
+def run_realloop(
+    scenario: Scenario,
+    spec: RealLoopSpec,
+    t_grid: np.ndarray,
+    opts: SolverOptions,
+    *,
+    controller: str | None = None,
+    backend: str | None = None,
+) -> SimulationResult:
+    """:func:`simulate_realloop` with the devices ``spec`` (:func:`effective_spec`), the grid
+    ``t_grid`` and the integrator settings ``opts`` (the one options value)."""
     base = ideal_scenario(scenario)
     gains = resolve_gains(base, controller)
     controllers = [make_controller(g) for g in gains]
@@ -169,10 +186,9 @@ def _compiled_obstacle(scenario, spec: RealLoopSpec, method: str, horizon: float
         import numba  # noqa: F401
     except ImportError:
         return "the compiled real loop needs Numba (pip install 'resilient-dsc[fast]')"
-    from ..sim._fast.system import COMPILED_METHODS
-
-    if method not in COMPILED_METHODS:
-        return f"the compiled backend runs {', '.join(COMPILED_METHODS)}, not {method}"
+    compiled = method_names("compiled")
+    if method not in compiled:
+        return f"the compiled backend runs {', '.join(compiled)}, not {method}"
     if spec.sample_period is not None and method not in EXPLICIT_METHODS:
         return f"sampled-data runs integrate the hold intervals with {', '.join(EXPLICIT_METHODS)}"
     if spec.sample_period is None:

@@ -18,6 +18,7 @@ from typing import Any
 
 from ..control.gains import DominationGains, GainError, Gains, ProposedGains
 from ..errors import InputError
+from ..integrators import unknown_method
 from ..model.plant import Plant, SubsystemModel, psi_hint, psi_variables
 from .expr import FUNCTIONS, Expr, ExpressionError, Num, parse
 
@@ -36,7 +37,6 @@ _TOP_KEYS = {
     "actuator",  # real loop (resilient_dsc.realloop)
 }
 _SOLVER_KEYS = {"method", "rtol", "atol", "max_step", "divergence_bound"}
-_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 _SUB_KEYS = {"x0", "sensitivity", "psi", "controller", "name", "sensor", "actuator", "fault"}
 _PROPOSED_KEYS = {"type", "D", "b", "alpha", "kappa", "delta", "rho", "sigma", "k", "xhat0"}
 _CONTROLLER_KEYS = {
@@ -225,8 +225,9 @@ def _solver(table, constants, fail) -> tuple[tuple[str, Any], ...]:
     out: dict[str, Any] = {}
     for key, value in table.items():
         if key == "method":
-            if value not in _METHODS:
-                fail("solver.method", f"must be one of {', '.join(_METHODS)}, got {value!r}")
+            bad = unknown_method(value)  # any method of the registry
+            if bad:
+                fail("solver.method", bad)
             out[key] = value
         else:
             v = _number(value, f"solver.{key}", constants, fail)

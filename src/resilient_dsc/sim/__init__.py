@@ -3,6 +3,7 @@
 from ._fast.system import COMPILED_METHODS
 from .closed_loop import ClosedLoop
 from .gain_rule import L_GRID, GainRuleError, choose_domination_L
+from .options import SolverOptions
 from .reference import METHODS, ReferenceOptions
 from .result import SimulationFailed, SimulationResult
 from .simulate import output_grid, resolve_gains, simulate_loop
@@ -16,6 +17,7 @@ __all__ = [
     "ReferenceOptions",
     "SimulationFailed",
     "SimulationResult",
+    "SolverOptions",
     "choose_domination_L",
     "output_grid",
     "resolve_gains",

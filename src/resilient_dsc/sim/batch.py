@@ -39,10 +39,23 @@ import numpy as np
 
 from ..control import DominationGains, GainError, Gains, ProposedGains
 from ..errors import InputError
+from ..integrators import driver_entry
 from ..scenarios import Scenario, load_scenario
 from ..scenarios.expr import Binary, Call, Expr, Num, Var
+from .choice import PROBE_GAIN as PROBE_GAIN  # re-exported (documented here)
+from .choice import (
+    PROBE_METHOD,
+    choose_method,
+    probe_applies,
+    probe_budget,
+    probe_picks,
+    probe_verdict,
+)
+from .choice import PROBE_MIN_RUNS as PROBE_MIN_RUNS
+from .choice import PROBE_RUNS as PROBE_RUNS
+from .options import SolverOptions
 from .result import SETTLING_THRESHOLD, STATUS_MESSAGES, ULTIMATE_WINDOW
-from .simulate import BACKENDS, choose_method, resolve_gains, run_settings, simulate_loop
+from .simulate import BACKENDS, require_ideal, resolve_gains, run_loop, run_settings
 
 VARIATION_KEYS = ("x0", "x0_scale", "gains", "phi_amplitude", "phi_sine")
 SINE_KEYS = ("amplitude", "frequency", "phase")
@@ -272,9 +285,10 @@ def simulate_batch(
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     variations = [check_variation(v, k) for k, v in enumerate(variations)]
-    given = dict(
-        horizon=horizon,
-        output_step=output_step,
+    grid, opts = run_settings(
+        scenario,
+        horizon,
+        output_step,
         method=method,
         rtol=rtol,
         atol=atol,
@@ -284,17 +298,17 @@ def simulate_batch(
     )
     choice = "as given"
     if method is None:  # simulate's automatic choice of the method: the same steps
-        method, why = _choose(
-            scenario, variations, controller, backend, workers, given, return_trajectories
+        chosen, why = _choose(
+            scenario, variations, controller, backend, workers, grid, opts, return_trajectories
         )
-        given["method"] = method
-        choice = f"auto: {method}: {why}"
+        opts = replace(opts, method=chosen)
+        choice = f"auto: {chosen}: {why}"
     if backend == "reference" or return_trajectories:
-        runs = _one_by_one(scenario, variations, controller, backend, given, progress)
+        runs = _one_by_one(scenario, variations, controller, backend, grid, opts, progress)
     else:
-        runs = _compiled(scenario, variations, controller, workers, given, progress)
+        runs = _compiled(scenario, variations, controller, workers, grid, opts, progress)
     for run in runs:
-        run["stats"].update(method=given["method"], choice=choice)
+        run["stats"].update(method=opts.method, choice=choice)
     return runs
 
 
@@ -313,84 +327,60 @@ def batch_method(
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     variations = [check_variation(v, k) for k, v in enumerate(variations)]
-    given = dict.fromkeys(
-        ("horizon", "output_step", "rtol", "atol", "max_step", "divergence_bound", "max_nfev")
-    )
-    given.update(settings, method=None)
-    return _choose(scenario, variations, controller, "compiled", workers, given, False)
+    settings = {k: v for k, v in settings.items() if k != "method"}
+    horizon, output_step = settings.pop("horizon", None), settings.pop("output_step", None)
+    grid, opts = run_settings(scenario, horizon, output_step, **settings)
+    return _choose(scenario, variations, controller, "compiled", workers, grid, opts, False)
 
 
-def _choose(scenario, variations, controller, backend, workers, given, trajectories):
-    """simulate's choice for the base scenario, then LSODA's probe where it applies."""
-    method, why = _auto_method(scenario, controller, given)
-    big = backend == "compiled" and not trajectories and len(variations) >= PROBE_MIN_RUNS
-    fixed_gains = not any("gains" in v for v in variations)  # LSODA's cost moves with them
-    if big and fixed_gains and method in PROBED:
+def _choose(scenario, variations, controller, backend, workers, grid, opts, trajectories):
+    """simulate's choice for the base scenario (:func:`.choice.choose_method`), then the
+    multistep method's probe where it applies (:func:`.choice.probe_applies`)."""
+    method, why = _auto_method(scenario, controller, grid, opts)
+    if probe_applies(method, backend, len(variations), trajectories, variations):
         method, why = _probe_multistep(
-            scenario, variations, controller, workers, {**given, "method": method}, method, why
+            scenario, variations, controller, workers, grid, replace(opts, method=method), why
         )
     return method, why
 
 
-#: compiled batches of at least this many runs with no method named and no gain variations
-#: measure the multistep method against the automatic choice on PROBE_RUNS of their own runs
-#: (<= 12% extra runs); with gains varying (tune) the explicit pair stays: measured on
-#: tuning/example2.toml, LSODA chosen this way made the search 40% slower (stiff trial gains)
-PROBE_MIN_RUNS = 64
-PROBE_RUNS = 4
-PROBE_GAIN = 0.8  #: LSODA must need at most this share of the calls on every probed run
-PROBED = ("RK45", "DOP853")  #: the explicit choices the multistep method is measured against
-
-
-def _probe_multistep(scenario, variations, controller, workers, given, method, why):
-    """``("LSODA", why)`` when, on ``PROBE_RUNS`` runs of the batch itself (evenly spaced, so
-    their gains, profiles and initial states), LSODA reaches the same tolerances (all ``ok``)
-    with at most ``PROBE_GAIN`` of ``method``'s right-hand-side calls (Jacobians included) on
-    every one; else ``(method, why)`` with the measurement. LSODA's probe runs get a budget of
-    that many calls, so a probe where it loses costs about one run of ``method`` each."""
-    R = len(variations)
-    picks = sorted({round(k * (R - 1) / (PROBE_RUNS - 1)) for k in range(PROBE_RUNS)})
-    sample = [variations[k] for k in picks]
-    ours = _compiled(scenario, sample, controller, workers, {**given, "method": method}, False)
+def _probe_multistep(scenario, variations, controller, workers, grid, opts, why):
+    """``(PROBE_METHOD, why)`` when, on ``PROBE_RUNS`` runs of the batch itself (evenly
+    spaced, :func:`.choice.probe_picks`), LSODA reaches the same tolerances (all ``ok``) with
+    at most ``PROBE_GAIN`` of ``opts.method``'s right-hand-side calls (Jacobians included) on
+    every one (:func:`.choice.probe_verdict`); else ``(opts.method, why)`` with the
+    measurement. LSODA's probe runs get a budget of that many calls, so a probe where it
+    loses costs about one run of ``opts.method`` each."""
+    method = opts.method
+    sample = [variations[k] for k in probe_picks(len(variations))]
+    ours = _compiled(scenario, sample, controller, workers, grid, opts, False)
     if any(r["status"] != "ok" for r in ours):
-        return method, f"{why}; LSODA not measured (a probed run is not ok with {method})"
+        return method, f"{why}; {PROBE_METHOD} not measured (a probed run is not ok with {method})"
     calls = [r["stats"]["nfev"] for r in ours]
-    budget = int(PROBE_GAIN * max(calls))
-    theirs = _compiled(
-        scenario,
-        sample,
-        controller,
-        workers,
-        {**given, "method": "LSODA", "max_nfev": budget},
-        False,
-    )
+    probe = replace(opts, method=PROBE_METHOD, max_nfev=probe_budget(calls))
+    theirs = _compiled(scenario, sample, controller, workers, grid, probe, False)
     multi = [r["stats"]["nfev"] if r["status"] == "ok" else None for r in theirs]
-    wins = all(m is not None and m <= PROBE_GAIN * c for m, c in zip(multi, calls, strict=True))
-    seen = f"on {len(sample)} runs of the batch: {sum(calls):,} RHS calls with {method}"
-    if wins:
-        return "LSODA", f"fewer RHS calls than {method} {seen}, {sum(multi):,} with LSODA"
-    return method, f"{why}; LSODA measured {seen}, not <= {PROBE_GAIN:g}x on every run with LSODA"
+    return probe_verdict(method, why, calls, multi)
 
 
-def _auto_method(scenario: Scenario, controller, given: dict) -> tuple[str, str]:
+def _auto_method(scenario: Scenario, controller, grid, opts: SolverOptions) -> tuple[str, str]:
     """The method :func:`simulate` would choose for the base scenario, and why."""
     from ..control import make_controller
     from .closed_loop import ClosedLoop
 
-    solver = {k: v for k, v in given.items() if k not in ("horizon", "output_step")}
-    grid, opts = run_settings(scenario, given["horizon"], given["output_step"], **solver)
     gains = resolve_gains(scenario, controller)
     return choose_method(
         ClosedLoop(scenario.plant, [make_controller(g) for g in gains]), opts, grid
     )
 
 
-def _one_by_one(scenario, variations, controller, backend, given, progress) -> list[dict]:
+def _one_by_one(scenario, variations, controller, backend, grid, opts, progress) -> list[dict]:
+    require_ideal(scenario)
     base_gains = resolve_gains(scenario, controller)  # gain rule once, then fixed
     out = []
     for k, var in enumerate(variations):
         sc = apply_variation(scenario.with_gains(base_gains), var, k)
-        res = simulate_loop(sc, backend=backend, **given)
+        res = run_loop(sc, grid, opts, method_given=True, backend=backend)
         out.append(
             {
                 "run": k,
@@ -407,7 +397,7 @@ def _one_by_one(scenario, variations, controller, backend, given, progress) -> l
     return out
 
 
-def _compiled(scenario, variations, controller, workers, given, progress) -> list[dict]:
+def _compiled(scenario, variations, controller, workers, grid, opts, progress) -> list[dict]:
     try:
         from .compiled import driver_args, prepare
     except ImportError as exc:
@@ -416,8 +406,6 @@ def _compiled(scenario, variations, controller, workers, given, progress) -> lis
             "pip install 'resilient-dsc[fast]' or use backend='reference'"
         ) from None
 
-    solver = {k: v for k, v in given.items() if k not in ("horizon", "output_step")}
-    grid, opts = run_settings(scenario, given["horizon"], given["output_step"], **solver)
     base = resolve_gains(scenario, controller)
     args = driver_args(opts)
     prep = prepare(scenario.plant, base)
@@ -426,7 +414,6 @@ def _compiled(scenario, variations, controller, workers, given, progress) -> lis
     x0s = np.empty((R, scenario.plant.n_states))
     CPs = np.empty((R, prep.layout.cp_size))
     PHs = np.empty((R, N, 4))
-    from ._fast.rosenbrock import driver_entry
     from ._fast.system import gain_array
 
     base_cp = gain_array(base)

@@ -9,9 +9,10 @@
 * the local controllers: the functions of :mod:`resilient_dsc.control.laws` themselves
   (``dsc_rhs``, ``dsc_init``, ``domination_rhs``), compiled by Numba — the same code the
   reference path runs;
-* the integrator: SciPy's explicit Runge–Kutta pairs (RK23, RK45 = Dormand–Prince 5(4), DOP853)
-  re-implemented in Numba with SciPy's step-size control, error norms and dense output, and the
-  reference path's checks (divergence bound, non-finite values, RHS budget, partial trajectory).
+* the integrator: SciPy's explicit Runge–Kutta pairs (RK23, RK45 = Dormand–Prince 5(4), DOP853;
+  Tsitouras's Tsit5 as tableau data, :mod:`.tsit5`) re-implemented in Numba with SciPy's
+  step-size control, error norms and dense output, and the reference path's checks (divergence
+  bound, non-finite values, RHS budget, partial trajectory).
 
 The engine is one module, cached on disk keyed by a hash of its source (see
 :mod:`._fast.modules`): it compiles once per engine and Numba version (each entry point on its
@@ -28,10 +29,10 @@ from types import ModuleType
 import numpy as np
 
 from ..errors import InputError
+from ..integrators import check_dense_size, driver_entry
 from ..model.plant import Plant
 from ._fast import codegen
 from ._fast.modules import engine_module
-from ._fast.rosenbrock import check_dense_size, driver_entry
 from ._fast.system import (
     COMPILED_METHODS,
     Layout,
@@ -42,7 +43,8 @@ from ._fast.system import (
     tableau,
 )
 from .closed_loop import ClosedLoop
-from .reference import RawTrajectory, ReferenceOptions
+from .options import SolverOptions
+from .reference import RawTrajectory
 
 #: driver status code -> (status, cause) in the reference path's vocabulary
 STATUS_CODES: dict[int, tuple[str, str | None]] = {
@@ -102,7 +104,7 @@ def require_method(method: str) -> None:
         )
 
 
-def failure_dict(code: int, fidx: float, ftime: float, fval: float, opts: ReferenceOptions):
+def failure_dict(code: int, fidx: float, ftime: float, fval: float, opts: SolverOptions):
     """The reference path's ``failure`` dict for a driver outcome (None when ok)."""
     status, cause = STATUS_CODES[code]
     if status == "ok":
@@ -135,7 +137,7 @@ def prepare(plant: Plant, gains: list, u_max: np.ndarray | None = None) -> Prepa
     return Prepared(cp, lay, S, np.asarray(plant.x0, dtype=np.float64))
 
 
-def driver_args(opts: ReferenceOptions) -> tuple:
+def driver_args(opts: SolverOptions) -> tuple:
     """``(rtol, atol, max_step, bound, max_nfev, tab)`` for the compiled driver."""
     require_method(opts.method)
     max_nfev = -1 if opts.max_nfev is None else int(opts.max_nfev)
@@ -227,7 +229,7 @@ def new_record_for(mod, t_grid: np.ndarray, store: np.ndarray, out_idx: dict, N:
     )
 
 
-def run_stats(opts: ReferenceOptions, C: np.ndarray, status: str, wall: float) -> dict:
+def run_stats(opts: SolverOptions, C: np.ndarray, status: str, wall: float) -> dict:
     """``result.stats`` of a compiled run from its carry ``C`` (counters in slots 2..4; LSODA
     also reports its Jacobians and its switches between Adams and BDF)."""
     from ._fast.multistep import CARRY_JACOBIANS, CARRY_SWITCHES, MULTISTEP_METHODS
@@ -253,7 +255,7 @@ def run_stats(opts: ReferenceOptions, C: np.ndarray, status: str, wall: float) -
 def integrate_compiled(
     loop: ClosedLoop,
     t_grid: np.ndarray,
-    opts: ReferenceOptions,
+    opts: SolverOptions,
     *,
     signals=None,
     progress=None,

@@ -1,7 +1,8 @@
 """SciPy reference integrator: the ``solve_ivp`` method classes driven step by step.
 
 ``solve_ivp`` itself is a thin driver around :class:`scipy.integrate.OdeSolver` objects
-(RK45, DOP853, Radau, BDF, LSODA); this module drives the same objects with the same
+(RK45, DOP853, Radau, BDF, LSODA; here also Tsit5, a SciPy ``RungeKutta`` subclass of
+:mod:`.tsit5`); this module drives the same objects with the same
 rtol/atol/max_step semantics and the same dense-output sampling of the output grid, and adds
 what a closed-loop study needs: a divergence check after every accepted step, a clear message
 naming subsystem, signal and time, and the partial trajectory kept up to the failure.
@@ -14,49 +15,20 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import integrate
 
-from ..errors import InputError
+from ..integrators import method_names, reference_solver
+from .options import SolverOptions
 
-#: method name -> scipy OdeSolver class (as in solve_ivp's METHODS)
-METHODS = {
-    "RK23": integrate.RK23,
-    "RK45": integrate.RK45,
-    "DOP853": integrate.DOP853,
-    "Radau": integrate.Radau,
-    "BDF": integrate.BDF,
-    "LSODA": integrate.LSODA,
-}
+#: method name -> the scipy OdeSolver class this path drives (as solve_ivp's METHODS), for
+#: every method of the registry that runs here (:mod:`resilient_dsc.integrators`)
+METHODS = {name: reference_solver(name) for name in method_names("reference")}
 
 #: methods only the compiled backend runs (the Rosenbrock-W integrator of sim/_fast)
-COMPILED_ONLY_METHODS = ("ROS34PW2",)
+COMPILED_ONLY_METHODS = tuple(m for m in method_names("compiled") if m not in METHODS)
 
-
-@dataclass(frozen=True)
-class ReferenceOptions:
-    """Integrator settings of the reference path.
-
-    The defaults are tight enough that halving ``rtol`` and ``atol`` moves Example 2's
-    outputs by less than 1e-7 (tested in ``tests/sim/test_reference.py``).
-    """
-
-    method: str = "DOP853"
-    rtol: float = 1e-11
-    atol: float = 1e-13
-    max_step: float = np.inf
-    divergence_bound: float = 1e6  #: |state| beyond this ends the run as "diverged"
-    max_nfev: int | None = None  #: budget of right-hand-side calls (None: unlimited)
-
-    def __post_init__(self) -> None:
-        known = (*METHODS, *COMPILED_ONLY_METHODS)
-        if self.method not in known:
-            raise ValueError(f"method must be one of {', '.join(known)}, got {self.method!r}")
-        if not (self.rtol > 0 and self.atol > 0):
-            raise ValueError(f"rtol and atol must be > 0, got {self.rtol}, {self.atol}")
-        if not self.max_step > 0:
-            raise ValueError(f"max_step must be > 0, got {self.max_step}")
-        if not self.divergence_bound > 0:
-            raise ValueError(f"divergence_bound must be > 0, got {self.divergence_bound}")
+#: the former name of :class:`~resilient_dsc.sim.options.SolverOptions` (one options value
+#: for both backends; its defaults are the reference path's)
+ReferenceOptions = SolverOptions
 
 
 def failure_record(index: int | None, time: float, value: float | None, cause: str) -> dict:
@@ -85,7 +57,7 @@ class RawTrajectory:
 
 
 def integrate_reference(
-    rhs, X0: np.ndarray, t_grid: np.ndarray, opts: ReferenceOptions, locate=None, progress=None
+    rhs, X0: np.ndarray, t_grid: np.ndarray, opts: SolverOptions, locate=None, progress=None
 ):
     """Integrate ``dX/dt = rhs(t, X)`` from ``t_grid[0]`` and sample on ``t_grid``.
 
@@ -96,11 +68,7 @@ def integrate_reference(
     ``locate(t, X)``, if given, names the state entry whose derivative failed;
     ``progress(t, t_end, nfev)``, if given, is called after every accepted step.
     """
-    if opts.method not in METHODS:
-        raise InputError(
-            f"method: {opts.method} runs on the compiled backend only; the reference path runs "
-            f"{', '.join(METHODS)}"
-        )
+    solver_class = reference_solver(opts.method)  # an InputError for a compiled-only method
     nfev = 0
 
     def fun(t, X):
@@ -129,7 +97,7 @@ def integrate_reference(
     steps = 0
     if t1 > t0:
         try:  # the constructor already evaluates fun (initial step selection)
-            solver = METHODS[opts.method](
+            solver = solver_class(
                 fun, t0, X0, t1, rtol=opts.rtol, atol=opts.atol, max_step=opts.max_step
             )
         except _NonFinite as exc:

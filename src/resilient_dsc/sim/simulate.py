@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from functools import lru_cache, partial
 from pathlib import Path
 
@@ -11,15 +11,15 @@ import numpy as np
 
 from ..control import DominationGains, Gains, ProposedGains, make_controller
 from ..errors import InputError
+from ..integrators import REGISTRY, driver_entry
 from ..scenarios import Scenario, load_scenario
 from ..scenarios.schema import ScenarioError
+from .choice import PathChoice, choose_method, fallback
+from .choice import fast_filter_rate as fast_filter_rate  # re-exported
 from .closed_loop import ClosedLoop
-from .reference import (
-    COMPILED_ONLY_METHODS,
-    RawTrajectory,
-    ReferenceOptions,
-    integrate_reference,
-)
+from .options import SolverOptions
+from .options import solver_options as _options
+from .reference import RawTrajectory, integrate_reference
 from .result import STATUS_MESSAGES, SimulationResult
 
 BACKENDS = ("reference", "compiled")
@@ -83,11 +83,7 @@ def simulate_loop(
         scenario = cached_scenario(scenario)
     if backend is not None and backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    if dict(scenario.options).get("realloop") is not None:
-        raise InputError(
-            f"{scenario.source}: the scenario has real-loop devices (sample_period, sensor, "
-            "actuator or fault tables): run it with resilient_dsc.simulate"
-        )
+    require_ideal(scenario)
     t_grid, opts = run_settings(
         scenario,
         horizon,
@@ -99,11 +95,37 @@ def simulate_loop(
         divergence_bound=divergence_bound,
         max_nfev=max_nfev,
     )
+    return run_loop(
+        scenario,
+        t_grid,
+        opts,
+        method_given=method is not None,
+        controller=controller,
+        backend=backend,
+        signals=signals,
+        progress=progress,
+    )
+
+
+def run_loop(
+    scenario: Scenario,
+    t_grid: np.ndarray,
+    opts: SolverOptions,
+    *,
+    method_given: bool,
+    controller: str | None = None,
+    backend: str | None = None,
+    signals: list[str] | None = None,
+    progress=None,
+) -> SimulationResult:
+    """:func:`simulate_loop` on the grid ``t_grid`` with the settings ``opts`` (the one
+    options value); ``method_given``: ``opts.method`` was named by the caller (else, with
+    ``backend`` unset, the automatic choice takes the method)."""
     gains = resolve_gains(scenario, controller)
     loop = ClosedLoop(scenario.plant, [make_controller(g) for g in gains])
     choice = None
     if backend is None:
-        choice = choose_path(scenario, loop, opts, t_grid, method_given=method is not None)
+        choice = choose_path(scenario, loop, opts, t_grid, method_given=method_given)
         backend = choice.backend
         if choice.method != opts.method:
             opts = replace(opts, method=choice.method)
@@ -142,6 +164,15 @@ def simulate_loop(
     return assemble_result(scenario, loop, raw, info)
 
 
+def require_ideal(scenario: Scenario) -> None:
+    """Refuse a scenario with real-loop devices (they run through ``resilient_dsc.simulate``)."""
+    if dict(scenario.options).get("realloop") is not None:
+        raise InputError(
+            f"{scenario.source}: the scenario has real-loop devices (sample_period, sensor, "
+            "actuator or fault tables): run it with resilient_dsc.simulate"
+        )
+
+
 def _require_finite_start(scenario: Scenario, loop: ClosedLoop, X0: np.ndarray) -> None:
     """An :class:`InputError` naming the subsystem and signal when X(0) is not finite (a
     controller initialised from y_i(0) with gains that overflow, or an overflowing x0)."""
@@ -161,42 +192,6 @@ def _require_finite_start(scenario: Scenario, loop: ClosedLoop, X0: np.ndarray) 
     )
 
 
-#: explicit pair of the automatic choice, and the one for tight tolerances (rtol below
-#: ``TIGHT_RTOL``: DOP853's 8th order takes fewer calls there)
-AUTO_EXPLICIT, AUTO_EXPLICIT_TIGHT, TIGHT_RTOL = "RK45", "DOP853", 1e-8
-#: the automatic choice takes ROS34PW2 when an explicit pair would need more than this many
-#: steps for stability alone (``T * lambda_fast / 3.3``), with at most ``STIFF_MAX_STATES``
-#: states (one dense LU per step)
-STIFF_STEPS, STIFF_MAX_STATES = 2000, 64
-#: RK45's stability interval on the negative real axis (|h lambda| <= ~3.3)
-RK45_STABILITY = 3.3
-#: methods the compiled backend runs (kept here so the choice needs no Numba import)
-_COMPILED = ("RK23", "RK45", "DOP853", "LSODA", *COMPILED_ONLY_METHODS)
-
-
-@dataclass(frozen=True)
-class PathChoice:
-    """What the automatic choice runs (``backend``, ``method``), why, and a fallback note."""
-
-    backend: str
-    method: str
-    reason: str
-    note: str | None = None
-
-
-def fast_filter_rate(loop: ClosedLoop) -> float:
-    """The fastest filter rate ``max 1/kappa_{i,j}`` of the proposed controllers (16): the
-    stiffness the controllers add to the loop (0 when no controller has filters)."""
-    rates = [
-        1.0 / k
-        for c in loop.controllers
-        if isinstance(c.gains, ProposedGains)
-        for k in c.gains.kappa
-        if k > 0
-    ]
-    return max(rates, default=0.0)
-
-
 def numba_available() -> bool:
     """Whether the compiled backend can run here (Numba importable)."""
     return importlib.util.find_spec("numba") is not None
@@ -212,7 +207,6 @@ COLD_MAX_STATES = 200
 def compiled_cached(loop: ClosedLoop, method: str) -> bool:
     """Whether the compiled entry point of ``loop`` and ``method`` is already compiled in this
     process or in Numba's disk cache (so a run costs no compile)."""
-    from ._fast.rosenbrock import driver_entry
     from .compiled import compile_plant
 
     mod = compile_plant(loop.plant).module
@@ -232,29 +226,10 @@ def _cached_or_false(loop: ClosedLoop, method: str) -> bool:
         return False
 
 
-def choose_method(loop: ClosedLoop, opts: ReferenceOptions, t_grid: np.ndarray) -> tuple[str, str]:
-    """The method of the automatic choice (see :func:`choose_path`) and why, for a call that
-    names none; ``simulate_batch`` uses the same rule, so a batch run takes the steps of the
-    same run through ``simulate``."""
-    T = float(t_grid[-1] - t_grid[0])
-    lam = fast_filter_rate(loop)
-    stab_steps = T * lam / RK45_STABILITY
-    if stab_steps > STIFF_STEPS and loop.n_states <= STIFF_MAX_STATES:
-        why = f"stiff loop (1/kappa = {lam:g}: ~{stab_steps:.0f} explicit steps for stability)"
-        return "ROS34PW2", why
-    method = AUTO_EXPLICIT_TIGHT if opts.rtol < TIGHT_RTOL else AUTO_EXPLICIT
-    why = (
-        f"{loop.n_states} states, too many for the dense LU of ROS34PW2"
-        if stab_steps > STIFF_STEPS
-        else f"not stiff enough for ROS34PW2 (~{stab_steps:.0f} explicit steps for stability)"
-    ) + f", rtol {opts.rtol:g}"
-    return method, why
-
-
 def choose_path(
     scenario: Scenario,
     loop: ClosedLoop,
-    opts: ReferenceOptions,
+    opts: SolverOptions,
     t_grid: np.ndarray,
     *,
     method_given: bool = False,
@@ -279,7 +254,9 @@ def choose_path(
     Rosenbrock-W method ROS34PW2. On Example 2 (1/kappa = 100, T = 20 s: ~600 such steps)
     the explicit pair is as fast at equal accuracy, since its steps are set by accuracy for
     the first ~8 s, where ROS34PW2 (order 3) needs as many; with 1/kappa = 1000 ROS34PW2 is
-    ~2.4x faster. A stiff plant (psi) is not detected: name the method for it.
+    ~2.4x faster. A stiff plant (psi) is not detected: name the method for it. The rule and
+    its numbers live in :mod:`.choice`; the methods' backends in the registry
+    (:mod:`resilient_dsc.integrators`).
     """
     named = method_given
     if named:
@@ -289,7 +266,7 @@ def choose_path(
     note = None
     if not numba_available():
         note = "reference backend: Numba is not installed (pip install 'resilient-dsc[fast]')"
-    elif method not in _COMPILED:
+    elif not REGISTRY[method].compiled:
         note = f"reference backend: the compiled backend does not run {method}"
     elif loop.n_states <= COLD_MAX_STATES and not _cached_or_false(loop, method):
         note = (
@@ -297,12 +274,12 @@ def choose_path(
             "(compiled once for every plant, in about a minute: run once with "
             "backend='compiled', or resilient_dsc.warm_engine() for every entry point)"
         )
-    if note is not None and method in COMPILED_ONLY_METHODS:
+    stand_in = fallback(method, opts) if note is not None else None
+    if stand_in is not None:
         if named:  # asked for by name: the compiled backend's own error says what is missing
             note = None
         else:
-            method = AUTO_EXPLICIT_TIGHT if opts.rtol < TIGHT_RTOL else AUTO_EXPLICIT
-            why = "ROS34PW2 needs the compiled backend"
+            method, why = stand_in
     backend = "reference" if note is not None else "compiled"
     return PathChoice(backend, method, f"auto: {backend} backend, {method}: {why}", note)
 
@@ -339,7 +316,7 @@ def _compiled_backend():
 
 def run_settings(
     scenario: Scenario, horizon: float | None, output_step: float | None, **solver
-) -> tuple[np.ndarray, ReferenceOptions]:
+) -> tuple[np.ndarray, SolverOptions]:
     """The output grid (horizon, step overridden or the scenario's) and integrator options."""
     T = scenario.horizon if horizon is None else float(horizon)
     h = scenario.output_step if output_step is None else float(output_step)
@@ -350,11 +327,9 @@ def run_settings(
     return output_grid(T, h), solver_options(scenario, **solver)
 
 
-def solver_options(scenario: Scenario, **given) -> ReferenceOptions:
+def solver_options(scenario: Scenario, **given) -> SolverOptions:
     """Integrator settings: explicit arguments, else the scenario's ``[solver]``, else defaults."""
-    settings = dict(scenario.solver)
-    settings.update({k: v for k, v in given.items() if v is not None})
-    return ReferenceOptions(**settings)
+    return _options(scenario.solver, **given)
 
 
 def output_grid(T: float, h: float) -> np.ndarray:

@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..integrators import unknown_method
 from ..scenarios.schema import CONTROLLER_TYPES, one_line, read_toml_file
 
 #: plain axes: name -> one-line meaning (used in messages and docs)
@@ -79,8 +80,15 @@ _TOP_KEYS = {
     "max_nfev",
     "batch_size",
 }
-_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 BACKEND_CHOICES = ("auto", "reference", "compiled")
+#: what a sweep's method must run on, per backend (registry capabilities): the reference
+#: runs point by point, the compiled backend one batch kernel per task; ``auto`` any method
+#: (the compiled probe fails over to the reference for a method the engine does not run)
+SWEEP_NEEDS: dict[str, tuple[str, ...]] = {
+    "auto": (),
+    "reference": ("reference",),
+    "compiled": ("batch",),
+}
 MAX_RUNS = 50_000_000  #: refuse specs beyond this many runs (a typo, not a study)
 
 
@@ -215,8 +223,9 @@ def spec_from_dict(
         fail("backend", f"must be one of {', '.join(BACKEND_CHOICES)}, got {backend!r}")
     solver: dict[str, Any] = {}
     if "method" in data:
-        if data["method"] not in _METHODS:
-            fail("method", f"must be one of {', '.join(_METHODS)}, got {data['method']!r}")
+        bad = unknown_method(data["method"], *SWEEP_NEEDS[backend], what=f"backend {backend}")
+        if bad:
+            fail("method", bad)
         solver["method"] = data["method"]
     for key in ("rtol", "atol", "max_step"):
         if key in data:

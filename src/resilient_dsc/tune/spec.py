@@ -44,8 +44,8 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..integrators import unknown_method
 from ..scenarios.schema import CONTROLLER_TYPES, one_line, read_toml_file
-from ..sim import COMPILED_METHODS
 from ..sweep.spec import (
     AXES,
     GAIN_FIELDS,
@@ -64,7 +64,6 @@ METRICS: dict[str, str] = {
     "settling_time": "last time |x_{i,1}| leaves the 0.02 band (horizon if never inside)",
 }
 SAMPLERS = ("tpe", "nsga2", "cmaes", "gp", "random")
-_METHODS = COMPILED_METHODS  #: tune runs the compiled batch kernel: every method it runs
 _TOP = {
     "name",
     "scenario",
@@ -500,8 +499,9 @@ def _falsify_loop(value, batch: int, fail) -> FalsifyLoop | None:
 def solver_of(table: Mapping, prefix: str, fail) -> Solver:
     """The optional method/rtol/atol/max_nfev/divergence_bound fields of a table."""
     method = table.get("method")
-    if method is not None and method not in _METHODS:
-        fail(f"{prefix}method", f"must be one of {', '.join(_METHODS)}, got {method!r}")
+    bad = None if method is None else unknown_method(method, "batch", what="the batch kernel's")
+    if bad:  # tune and falsify run the compiled batch kernel: every method it runs
+        fail(f"{prefix}method", bad)
     rtol = table.get("rtol")
     atol = table.get("atol")
     rtol = None if rtol is None else positive_field(rtol, f"{prefix}rtol", fail)

@@ -9,19 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...errors import InputError
-from .multistep import ENTRIES as MULTISTEP_ENTRIES
-from .multistep import MULTISTEP_METHODS
+from ...integrators import MAX_DENSE_STATES, check_dense_size, driver_entry  # re-exported
 
 #: methods of ``rosenbrock_src`` (the compiled backend's stiff integrators)
 ROSENBROCK_METHODS = ("ROS34PW2",)
 
 #: accepted steps between two finite-difference Jacobians (and after every rejected step)
 JACOBIAN_AGE = 10
-
-#: the dense LU is O(n^3) per step and O(n^2) memory: beyond this many states the method
-#: is refused (the explicit pairs scale linearly with n)
-MAX_DENSE_STATES = 1000
 
 _GAMMA = 0.435866521508459
 _ALPHA = np.array(
@@ -67,35 +61,11 @@ def rosenbrock_tableau(method: str = "ROS34PW2", jac_age: int = JACOBIAN_AGE) ->
     )
 
 
-#: driver entry point -> its Rosenbrock counterpart in the generated module
-_ENTRIES = {
-    "run_record": "run_record_rosenbrock",
-    "new_carry": "new_carry_rosenbrock",
-    "integrate_carry": "rosenbrock_carry",
-    "run_batch": "run_batch_rosenbrock",
-}
-
-
-def check_dense_size(method: str, n_states: int) -> None:
-    """Refuse a Rosenbrock run of more than :data:`MAX_DENSE_STATES` states (dense LU)."""
-    if method in (*ROSENBROCK_METHODS, *MULTISTEP_METHODS) and n_states > MAX_DENSE_STATES:
-        raise InputError(
-            f"method: {method} factors a dense {n_states} x {n_states} matrix per step; it "
-            f"runs up to {MAX_DENSE_STATES} states: use RK45 or DOP853 for this loop"
-        )
-
-
-#: entry points with a parallel twin (explicit pairs; see the end of ``driver_src``)
-_PARALLEL = ("run_record", "integrate_carry")
-
-
-def driver_entry(module, method: str, name: str, parallel: bool = False):
-    """The generated module's function ``name`` for ``method`` (the one dispatch point);
-    ``parallel``: its twin whose loops over subsystems run on every core (explicit pairs)."""
-    if method in ROSENBROCK_METHODS:
-        name = _ENTRIES[name]
-    elif method in MULTISTEP_METHODS:
-        name = MULTISTEP_ENTRIES[name]
-    elif parallel and name in _PARALLEL:
-        name += "_par"
-    return getattr(module, name)
+__all__ = [
+    "JACOBIAN_AGE",
+    "MAX_DENSE_STATES",
+    "ROSENBROCK_METHODS",
+    "check_dense_size",
+    "driver_entry",
+    "rosenbrock_tableau",
+]

@@ -14,21 +14,19 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from scipy.integrate import DOP853, RK23, RK45
 
 from ...control import DominationGains, Gains, ProposedGains
+from ...integrators import get_method, load_object, method_names
 from ...model.plant import Plant
 from .codegen import PlantTables
-from .multistep import MULTISTEP_METHODS, multistep_tableau
-from .rosenbrock import ROSENBROCK_METHODS, rosenbrock_tableau
 from .sparsity import jacobian_colouring
 
 KIND_DSC, KIND_DOMINATION = 0, 1
 
-#: methods the compiled driver runs (SciPy's explicit pairs; tableaux read from SciPy) and
-#: the stiff Rosenbrock-W method of rosenbrock_src (coefficients in .rosenbrock) and the
-#: Adams/BDF method LSODA of multistep_src
-COMPILED_METHODS = ("RK23", "RK45", "DOP853", *ROSENBROCK_METHODS, *MULTISTEP_METHODS)
+#: methods the compiled driver runs (the registry's, :mod:`resilient_dsc.integrators`): the
+#: explicit pairs (tableaux read from their SciPy ``RungeKutta`` classes), the Rosenbrock-W
+#: method of rosenbrock_src and the Adams/BDF method LSODA of multistep_src
+COMPILED_METHODS = method_names("compiled")
 
 
 def gain_vector(g: Gains) -> list[float]:
@@ -152,42 +150,45 @@ def system_tuple(
 
 
 def tableau(method: str) -> tuple:
-    """``(dop, A, B, C, E, E3, E5, P, D, AX, CX, n_stages, error_order)`` from SciPy's classes."""
+    """The compiled stepper's coefficients of ``method``, from its registry ``tableau``: for an
+    explicit pair ``(dop, A, B, C, E, E3, E5, P, D, AX, CX, n_stages, error_order)`` read from
+    its SciPy ``RungeKutta`` class (``dop``: DOP853's 8th-order error norm and dense output);
+    for the stiff steppers their own tuple (see .rosenbrock, .multistep)."""
+    m = get_method(method)
+    if m.stepper is None:
+        raise ValueError(f"{method} has no compiled stepper")
+    source = load_object(m.tableau)
+    if m.stepper != "rk":  # Rosenbrock-W, LSODA: their own tuple
+        return source(method)
     z1, z2 = np.zeros(1), np.zeros((1, 1))
-    if method == "DOP853":
-        m = DOP853
+    if hasattr(source, "E3"):  # DOP853: two error estimates, extra dense-output stages
         return (
             True,
-            np.ascontiguousarray(m.A),
-            m.B.copy(),
-            m.C.copy(),
+            np.ascontiguousarray(source.A),
+            source.B.copy(),
+            source.C.copy(),
             z1,
-            m.E3.copy(),
-            m.E5.copy(),
+            source.E3.copy(),
+            source.E5.copy(),
             z2,
-            np.ascontiguousarray(m.D),
-            np.ascontiguousarray(m.A_EXTRA),
-            m.C_EXTRA.copy(),
-            int(m.n_stages),
-            float(m.error_estimator_order),
+            np.ascontiguousarray(source.D),
+            np.ascontiguousarray(source.A_EXTRA),
+            source.C_EXTRA.copy(),
+            int(source.n_stages),
+            float(source.error_estimator_order),
         )
-    if method in ROSENBROCK_METHODS:  # stiff integrator: its own tuple (see .rosenbrock)
-        return rosenbrock_tableau(method)
-    if method in MULTISTEP_METHODS:  # Adams/BDF: its own tuple (see .multistep)
-        return multistep_tableau(method)
-    m = {"RK23": RK23, "RK45": RK45}[method]
     return (
         False,
-        np.ascontiguousarray(m.A, dtype=float),
-        m.B.astype(float),
-        m.C.astype(float),
-        m.E.astype(float),
+        np.ascontiguousarray(source.A, dtype=float),
+        source.B.astype(float),
+        source.C.astype(float),
+        source.E.astype(float),
         z1,
         z1,
-        np.ascontiguousarray(m.P, dtype=float),
+        np.ascontiguousarray(source.P, dtype=float),
         z2,
         z2,
         z1,
-        int(m.n_stages),
-        float(m.error_estimator_order),
+        int(source.n_stages),
+        float(source.error_estimator_order),
     )
