@@ -58,7 +58,8 @@ def simulate(
         (compiled whenever Numba is importable and the compiled path can run the request;
         ``result.stats["choice"]`` says what ran and why, ``result.stats["note"]`` why the
         reference path ran instead).
-    method, rtol, atol, max_step : integrator settings (SciPy semantics). Unset values come
+    method, rtol, atol, max_step : integrator settings (SciPy semantics; ``method`` any name
+        of the method registry, :mod:`resilient_dsc.integrators`). Unset values come
         from the scenario's ``[solver]`` table, then from
         :class:`~resilient_dsc.sim.SolverOptions` (DOP853, rtol 1e-11, atol 1e-13); with
         ``backend`` and ``method`` both unset the method is chosen for the problem
