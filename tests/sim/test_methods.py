@@ -163,3 +163,22 @@ def test_run_method_choices_are_the_registry():
     run = sub.choices["run"]
     method = next(a for a in run._actions if a.dest == "method")
     assert tuple(method.choices) == method_names()
+
+
+def test_the_choice_rule_pieces():
+    """sim/choice.py: the one rule simulate and simulate_batch take their method from."""
+    from resilient_dsc.sim import choice
+
+    opts = SolverOptions(method="RK45", rtol=1e-6)
+    assert choice.explicit_choice(opts) == "RK45"
+    assert choice.explicit_choice(SolverOptions(rtol=1e-9)) == "DOP853"
+    assert choice.fallback("ROS34PW2", opts) == ("RK45", "ROS34PW2 needs the compiled backend")
+    assert choice.fallback("Tsit5", opts) is None
+    assert choice.probe_picks(100) == [0, 33, 66, 99]
+    assert choice.probe_applies("RK45", "compiled", 64, False, [{}] * 64)
+    assert not choice.probe_applies("RK45", "compiled", 64, False, [{"gains": {}}] * 64)
+    assert not choice.probe_applies("Tsit5", "compiled", 64, False, [{}] * 64)
+    won = choice.probe_verdict("RK45", "why", [100, 100], [80, 70])
+    lost = choice.probe_verdict("RK45", "why", [100, 100], [80, None])
+    assert won[0] == "LSODA" and "150 with LSODA" in won[1]
+    assert lost == ("RK45", lost[1]) and lost[1].startswith("why; LSODA measured on 2 runs")
