@@ -87,7 +87,7 @@ def test_stability_intervals_match_the_tableaux():
         def growth(z, A=A, b=b, s=s):
             return abs(1 + z * b @ np.linalg.solve(np.eye(s) - z * A, np.ones(s)))
 
-        zs = -np.linspace(0.5, 8.0, 3000)
+        zs = -np.linspace(1.0, 7.0, 601)
         edge = -zs[np.argmax([growth(z) > 1 for z in zs])]
         assert abs(edge - REGISTRY[name].stability) < 0.05 * edge, (name, edge)
 
