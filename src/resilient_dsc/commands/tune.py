@@ -106,6 +106,12 @@ def main(args: argparse.Namespace) -> int:
         return EXIT_FAILED_VALIDATION
     if res.tuned_path is not None:
         print(f"wrote {res.tuned_path} (check it: resilient-dsc check {res.tuned_path})")
+    if res.start_stands:
+        why = r["start_comparison"]["why"]
+        print(
+            f"the starting gains stand (tuned.toml holds them, not trial #"
+            f"{r['chosen']['trial']}): {why}"
+        )
     sys.stdout.flush()
     return 0
 

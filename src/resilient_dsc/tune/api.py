@@ -38,6 +38,9 @@ class TuneResult:
     tuned_path: Path | None  #: DIR/tuned.toml (only gains that passed validation)
     passed: bool | None = None  #: validation verdict (None: not validated, no chosen gains)
     failed_path: Path | None = None  #: DIR/failed-validation.toml (gains that failed)
+    #: the starting gains dominate the search's choice on the held-out profiles, so they are
+    #: what ``gains`` and tuned.toml hold (None: not validated)
+    start_stands: bool | None = None
 
 
 def as_spec(spec: TuneSpec | Mapping | str | Path) -> TuneSpec:
@@ -113,10 +116,17 @@ def tune(
     study = st.open_study(spec, out, fingerprint)
     requeued = st.recover(study)
     retried = st.retry_failed(study) if retry_failed else []
-    if not study.get_trials(deepcopy=False):
-        own = own_params(spec, base)
-        if own is not None:
-            study.enqueue_trial(own, user_attrs={"own_gains": True})
+    own = own_params(spec, base)
+    if not study.get_trials(deepcopy=False) and own is not None:
+        study.enqueue_trial(own, user_attrs={"own_gains": True})  # the start is trial #0
+    start_trial = (
+        None
+        if own is not None
+        else (
+            "not a trial: a starting value lies outside its [free] bounds, or differs between "
+            "subsystems with per_subsystem = false; still compared on the held-out profiles"
+        )
+    )
 
     def evaluate(trials_: list) -> list:
         results: list[Any] = [None] * len(trials_)
@@ -203,6 +213,7 @@ def tune(
             plots=plots,
             validate=validate,
             progress=progress,
+            start_trial=start_trial,
         )
     return TuneResult(
         out=out,
@@ -216,6 +227,7 @@ def tune(
         tuned_path=out / TUNED if (out / TUNED).exists() else None,
         passed=(report.get("verdict") or {}).get("passed"),
         failed_path=out / FAILED if (out / FAILED).exists() else None,
+        start_stands=None if "handed_over" not in report else report["handed_over"] == "start",
     )
 
 

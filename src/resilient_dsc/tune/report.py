@@ -20,6 +20,7 @@ from .space import gain_table, gains_of, param_names
 from .spec import TuneSpec
 from .training import variation
 from .validate import (
+    compare_with_start,
     nominal_probe,
     run_candidates,
     suggested_gains,
@@ -48,6 +49,7 @@ def write_outputs(
     rounds: list[dict] | None = None,
     validate: bool,
     progress: bool,
+    start_trial: str | None = None,
 ) -> dict:
     """Everything after the search; returns the report dict (``_gains``: the chosen gains)."""
     say = (lambda m: print(m, file=sys.stderr)) if progress else (lambda m: None)
@@ -87,6 +89,8 @@ def write_outputs(
             sum(s.get("wall_s", 0.0) for s in sessions if s.get("trials_run")), 3
         ),
         "files": [st.JOURNAL],
+        # the starting gains as a trial of the study (enqueued first), or why they are not
+        "start_trial": start_trial or "trial #0 of the study (enqueued first)",
     }
     if rounds:
         report["falsify_rounds"] = rounds
@@ -157,13 +161,26 @@ def write_outputs(
             "solver": spec.validation_solver.kwargs() or "the scenario's own",
         }
         report["validation_wall_s"] = round(time.perf_counter() - t0, 3)
-        if "tuned" in val_rows and spec.validation_suggest:
-            say("tune: check on the tuned gains ...")
-            report["theorem"] = theorem_summary(scenario, gains, _nominal_u(vsetup, gains, client))
         if "tuned" in val_rows:
+            # never worse than the start: a choice the starting gains dominate is not handed over
+            cmp = compare_with_start(spec, val_rows["tuned"], val_rows["own"])
+            report["start_comparison"] = cmp
+            stands = cmp["start_dominates"]
+            report["handed_over"] = "start" if stands else "tuned"
+            handed = base if stands else gains
+            report["_gains"] = handed
+            if stands:
+                say(f"tune: the starting gains stand: {cmp['why']}")
+            if spec.validation_suggest:
+                say("tune: check on the handed-over gains ...")
+                report["theorem"] = theorem_summary(
+                    scenario, handed, _nominal_u(vsetup, handed, client)
+                )
             report["targets"] = _targets(spec, val_rows)
-            report["verdict"] = verdict(val_rows["tuned"], spec.stable_bound, spec.max_abs_u)
-            tuned_path = _write_tuned(spec, scenario, gains, out, report)
+            report["verdict"] = verdict(
+                val_rows["own" if stands else "tuned"], spec.stable_bound, spec.max_abs_u
+            )
+            tuned_path = _write_tuned(spec, scenario, handed, out, report)
             report["files"].append(tuned_path.name)
     if plots:
         from ..plots import save_figure
@@ -260,10 +277,16 @@ def _write_tuned(spec: TuneSpec, scenario, gains, out: Path, report: dict) -> Pa
     v = report["verdict"]
     ch = report["chosen"]
     passed = v["passed"]
+    stands = report.get("handed_over") == "start"
+    what = (
+        f"the starting gains of {scenario.name}, which stand: resilient-dsc tune ({spec.name}) "
+        "found no improvement on them"
+        if stands
+        else f"gains tuned by resilient-dsc tune ({spec.name})"
+    )
     tuned = scenario.with_gains(gains).replace(
         name=f"{scenario.name}-{'tuned' if passed else 'failed-validation'}",
-        description=f"{scenario.name} with gains tuned by resilient-dsc tune ({spec.name})"
-        + ("" if passed else ": FAILED VALIDATION"),
+        description=f"{scenario.name} with {what}" + ("" if passed else ": FAILED VALIDATION"),
     )
     head = (
         f"Passed validation: 0 of {v['runs']} held-out profiles break the constraints "
@@ -272,6 +295,11 @@ def _write_tuned(spec: TuneSpec, scenario, gains, out: Path, report: dict) -> Pa
         else f"FAILED VALIDATION: {v['failures']} of {v['runs']} held-out profiles break the "
         "constraints; do not use these gains as they are"
     )
+    if stands:
+        head += (
+            f"\nThe starting gains stand, not the search's choice (trial {ch['trial']}): "
+            f"{report['start_comparison']['why']}"
+        )
     header = (
         f"{head}\n"
         f"Tuned by: resilient-dsc tune (spec {spec.name}, trial {ch['trial']}, sampler "
@@ -341,7 +369,11 @@ def markdown(spec: TuneSpec, r: dict) -> str:
         lines += [f"**{r.get('note')}**", ""]
     else:
         params = ", ".join(f"{k} = {v:.4g}" for k, v in ch["params"].items())
-        lines += [f"Chosen trial #{ch['trial']}: {params}.", ""]
+        lines += [
+            f"Chosen trial #{ch['trial']}: {params}.",
+            f"Starting gains: {r['start_trial']}.",
+            "",
+        ]
     if "validation" in r:
         vs = r["validation_set"]
         lines += [
@@ -370,6 +402,18 @@ def markdown(spec: TuneSpec, r: dict) -> str:
                 f"{'yes' if t['worst_ultimate_bound_below_stable_bound'] else 'no'}; worst peak "
                 f"abs(u) {_g(t['peak_u_reduction_vs_own'], 3)}x lower than the scenario's own "
                 "gains.",
+                "",
+            ]
+        sc = r.get("start_comparison")
+        if sc:
+            lines += [
+                (
+                    f"**The starting gains stand**: {sc['why']}; tuned.toml carries the "
+                    "starting gains, not the choice of trial "
+                    f"#{r['chosen']['trial']}."
+                    if sc["start_dominates"]
+                    else f"Against the starting gains on the held-out profiles: {sc['why']}."
+                ),
                 "",
             ]
         v = r.get("verdict")

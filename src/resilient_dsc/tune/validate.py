@@ -111,3 +111,46 @@ def table_row(label: str, rows: list[dict]) -> dict:
         "worst_settling_time": f(s["worst_settling_time"]),
         "mean_settling_time": f(s["mean_settling_time"]),
     }
+
+
+def compare_with_start(spec, tuned_rows: list[dict], start_rows: list[dict]) -> dict:
+    """Do the starting gains dominate the tuned choice on the held-out profiles?
+
+    Both are scored on the same held-out runs by the spec's own measures: the runs that break
+    a constraint (:func:`~.verdict.failures`), then each objective of the spec with its risk
+    measure (:func:`~.objective.objectives`). The starting gains *dominate* when they are no
+    worse on every entry and better on one; then the choice is not an improvement and the
+    starting gains stand (``tune`` and ``design`` hand them over instead).
+    """
+    from .objective import objectives
+    from .verdict import failures
+
+    def score(rows):
+        return [float(failures(rows, spec.stable_bound, spec.max_abs_u))] + [
+            float(v) for v in objectives(rows, spec)
+        ]
+
+    names = ["held-out runs breaking a constraint"] + [
+        f"{spec.risk_label} {n}" for n in spec.objective_names
+    ]
+    t, s = score(tuned_rows), score(start_rows)
+    dominates = all(a <= b for a, b in zip(s, t, strict=True)) and any(
+        a < b for a, b in zip(s, t, strict=True)
+    )
+    worse = [n for n, a, b in zip(names, s, t, strict=True) if a < b]
+    why = (
+        "the starting gains are no worse on every held-out measure and better on "
+        + ", ".join(
+            f"{n} ({a:.4g} vs {b:.4g})" for n, a, b in zip(names, s, t, strict=True) if a < b
+        )
+        if dominates
+        else "the tuned choice is better on at least one held-out measure"
+        + (f" (the starting gains are better on {', '.join(worse)})" if worse else "")
+    )
+    return {
+        "measures": names,
+        "tuned": t,
+        "start": s,
+        "start_dominates": dominates,
+        "why": why,
+    }
