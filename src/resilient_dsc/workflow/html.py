@@ -41,6 +41,8 @@ border:1px solid #d93025}.stands{background:#fef7e0;border:1px solid #f9ab00}
 ul.files li{font-family:ui-monospace,monospace;font-size:.88rem}
 """
 _CONFIG = {"displaylogo": False, "responsive": True}
+_COLOURS = ("#1a73e8", "#d93025", "#188038", "#f9ab00", "#9334e6", "#12b5cb", "#e8710a", "#5f6368")
+_LABELS = {"scenario's own": "starting gains (the scenario's)"}
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -494,11 +496,23 @@ def trajectory_figure(scenario_path: Path, title: str):
         vertical_spacing=0.08,
         subplot_titles=("x_i,1(t)", "u_i(t)"),
     )
+    colours = _COLOURS
     for i in range(1, N + 1):
-        fig.add_trace(
-            go.Scatter(x=res.t, y=res[f"x{i}_1"], name=f"x{i},1", mode="lines"), row=1, col=1
-        )
-        fig.add_trace(go.Scatter(x=res.t, y=res[f"u{i}"], name=f"u{i}", mode="lines"), row=2, col=1)
+        c = colours[(i - 1) % len(colours)]
+        for row, name, label in ((1, f"x{i}_1", f"subsystem {i}"), (2, f"u{i}", None)):
+            fig.add_trace(
+                go.Scatter(
+                    x=res.t,
+                    y=res[name],
+                    name=label or f"u{i}",
+                    legendgroup=f"s{i}",
+                    showlegend=label is not None,
+                    mode="lines",
+                    line={"color": c},
+                ),
+                row=row,
+                col=1,
+            )
     fig.update_xaxes(title_text="t (s)", row=2, col=1)
     _layout(fig, f"{title} (status {res.status}; drag to zoom)", 520)
     return fig
@@ -517,7 +531,7 @@ def verdict_section(page: Page, rep: dict) -> None:
     )
     rows = [
         [
-            r["gains"],
+            _LABELS.get(r["gains"], r["gains"]),
             f"{r['not_stable']} of {r['runs']}",
             r["worst_ultimate_bound"],
             r["worst_max_abs_u"],
@@ -590,20 +604,25 @@ def map_section(page: Page, map_dir: Path, anchor: str = "map") -> None:
         page.p("The sweep has no phi_amplitude x phi_frequency grid: no map.")
         return
     d = table.to_pylist()
+    bound = meta.get("stable_bound")
     page.p(
         "Every phi_i(t) replaced by 1 + a sin(w t + p_i); each cell holds the runs at that "
         "(a, w) (random phases p_i and initial-state scales). Colour: the worst ultimate bound "
-        "of the cell (log scale); a cell is stable only if every run in it is. Hover a cell to "
-        f"see its runs. {len(d)} runs, backend {_e(meta.get('backend', '?'))}."
+        f"of the cell over the bound {_g(bound)} (log scale: below 0 is inside the bound); a "
+        "cell is stable only if every run in it is. Hover a cell to see its runs. "
+        f"{len(d)} runs, backend {_e(meta.get('backend', '?'))}."
     )
     for controller in sorted({r["controller"] for r in d}):
         page.figure(
-            map_figure([r for r in d if r["controller"] == controller], controller),
+            map_figure([r for r in d if r["controller"] == controller], controller, bound),
             f"map-{controller}",
         )
 
 
-def map_figure(rows: list[dict], controller: str):
+MAP_DECADES = (-6.0, 1.0)  #: colour range of the map: log10(worst ultimate bound / bound)
+
+
+def map_figure(rows: list[dict], controller: str, bound: float | None = None):
     import plotly.graph_objects as go
 
     amps = sorted({r["phi_amplitude"] for r in rows})
@@ -616,7 +635,10 @@ def map_figure(rows: list[dict], controller: str):
             ubs = [r["ultimate_bound"] for r in cell if r["ultimate_bound"] is not None]
             worst = max(ubs) if ubs else np.nan
             ok = all(r["status"] == "stable" for r in cell)
-            Z[a_i, w_i] = math.log10(max(worst, 1e-12)) if ubs and math.isfinite(worst) else np.nan
+            ref = bound or 1.0
+            Z[a_i, w_i] = (
+                math.log10(max(worst / ref, 1e-300)) if ubs and math.isfinite(worst) else np.nan
+            )
             lines = [
                 f"a = {a:.3g}, w = {w:.3g} rad/s: {'stable' if ok else 'NOT stable'} "
                 f"({len(cell)} runs)"
@@ -636,7 +658,13 @@ def map_figure(rows: list[dict], controller: str):
             text=text,
             hovertemplate="%{text}<extra></extra>",
             colorscale="Viridis",
-            colorbar={"title": "log10 worst<br>ultimate bound"},
+            zmin=MAP_DECADES[0] if bound else None,
+            zmax=MAP_DECADES[1] if bound else None,
+            colorbar={
+                "title": "log10(worst ultimate<br>bound / bound)"
+                if bound
+                else "log10 worst<br>ultimate bound"
+            },
         )
     )
     for a in amps:  # mark the cells that are not stable
@@ -686,13 +714,19 @@ def files_section(page: Page, folder: Path, files: list[str]) -> None:
 
 def timings_section(page: Page, timings: dict) -> None:
     page.h2("time", "Where the time went")
-    total = timings.get("total") or sum(timings.values())
+    total = timings.get("total") or 1.0
+    names = {
+        "start": "starting gains and their check (A2 estimates)",
+        "tune": "tune: search, falsifier rounds, held-out validation",
+        "tune_search": "  of which the search and the falsifier rounds",
+        "tune_validation": "  of which the held-out validation",
+        "exports": "tuned.toml, C99 controllers, FMUs (compiled)",
+        "map": "robustness map",
+    }
     rows = [
-        [k, v, f"{100 * v / total:.0f}%" if total else "-"]
-        for k, v in timings.items()
-        if k != "total"
+        [names[k], timings[k], f"{100 * timings[k] / total:.0f}%"] for k in names if k in timings
     ]
-    rows.append(["total", total, "100%"])
+    rows.append(["total (before this page)", timings.get("total"), "100%"])
     page.add(_table(["stage", "wall time (s)", "share"], rows))
 
 
@@ -843,6 +877,7 @@ def _redo_design_page(folder: Path, summary: dict) -> Path:
     start_sc = load_scenario(folder / "start.toml")
     final = load_scenario(folder / "tuned.toml") if (folder / "tuned.toml").is_file() else None
     umax = summary["u_max_box"]
+    a2n = int(summary.get("a2_samples", 1024))
     start = StartingGains(
         tuple(s.controller for s in start_sc.subsystems),
         tuple(not g for g in summary["given_gains"]),
@@ -856,9 +891,9 @@ def _redo_design_page(folder: Path, summary: dict) -> Path:
         summary=summary,
         plant=start_sc,
         start=start,
-        start_check=check(start_sc, u_max=umax, samples=1024, starts=4),
+        start_check=check(start_sc, u_max=umax, samples=a2n, starts=4),
         final=final,
-        final_check=check(final, u_max=umax, samples=1024, starts=4) if final is not None else None,
+        final_check=check(final, u_max=umax, samples=a2n, starts=4) if final is not None else None,
         tune_dir=folder / "tune",
         map_dir=folder / "map" if (folder / "map").is_dir() else None,
     )

@@ -36,54 +36,32 @@ from ..errors import InputError
 from .plant import load_plant
 from .start import default_uncertainty, starting_gains, with_start
 
-#: budget presets: trials of the search, training profiles, falsifier and held-out sizes, map
+_KEYS = (
+    "trials",
+    "batch",
+    "samples",
+    "falsify_trials",
+    "rounds",
+    "add",
+    "retune_trials",
+    "validation",
+    "horizon",
+    "map_amplitudes",
+    "map_frequencies",
+    "map_samples",
+    "rtol",
+    "a2_samples",
+)
+#: budget presets: search trials (and batch), training profiles, falsifier rounds (trials, worst
+#: profiles added, retune trials), held-out profiles, horizon, map size, rtol, A2 samples
 BUDGETS: dict[str, dict[str, float]] = {
-    "tiny": dict(  # a test: seconds
-        trials=4,
-        batch=2,
-        samples=2,
-        falsify_trials=4,
-        rounds=1,
-        add=1,
-        retune_trials=2,
-        validation=4,
-        horizon=8.0,
-        map_amplitudes=3,
-        map_frequencies=2,
-        map_samples=1,
-        rtol=1e-4,
-    ),
-    "quick": dict(
-        trials=16,
-        batch=8,
-        samples=6,
-        falsify_trials=16,
-        rounds=1,
-        add=2,
-        retune_trials=8,
-        validation=50,
-        horizon=20.0,
-        map_amplitudes=5,
-        map_frequencies=4,
-        map_samples=2,
-        rtol=1e-6,
-    ),
-    "standard": dict(
-        trials=32,
-        batch=8,
-        samples=8,
-        falsify_trials=32,
-        rounds=2,
-        add=3,
-        retune_trials=16,
-        validation=100,
-        horizon=20.0,
-        map_amplitudes=7,
-        map_frequencies=5,
-        map_samples=2,
-        rtol=1e-6,
-    ),
-}
+    name: dict(zip(_KEYS, values, strict=True))
+    for name, values in {
+        "tiny": (4, 2, 2, 4, 1, 1, 2, 4, 8.0, 3, 2, 1, 1e-4, 64),  # a test: seconds
+        "quick": (16, 8, 6, 16, 1, 2, 8, 50, 20.0, 5, 4, 2, 1e-6, 1024),
+        "standard": (48, 8, 8, 48, 2, 3, 16, 200, 20.0, 8, 6, 2, 1e-6, 1024),
+    }.items()
+}  # fmt: skip
 DEFAULT_BUDGET = "standard"
 DEFAULT_BOUND = 0.05  #: ultimate bound every run must end below (stable_bound)
 EXIT_NOT_HELD = 5  #: design does not hold on the held-out profiles
@@ -296,7 +274,8 @@ def design(
     say("design [1/5] starting gains from the plant (A2 estimate, pole placement) ...")
     pin = load_plant(plant)
     sc = pin.scenario
-    start = starting_gains(sc, pin.given, u_max=u_max)
+    a2n = int(b["a2_samples"])
+    start = starting_gains(sc, pin.given, u_max=u_max, samples=a2n)
     start_sc = with_start(sc, start)
     if uncertainty is None:
         axes, box_why = default_uncertainty(sc)
@@ -313,7 +292,7 @@ def design(
         "Starting gains derived by resilient-dsc design (the rule: report.html)",
     )
     umax_box = float(u_max) if u_max is not None else start.u_max
-    check_start = check(start_sc, u_max=umax_box, samples=1024, starts=4)
+    check_start = check(start_sc, u_max=umax_box, samples=a2n, starts=4)
     timings["start"] = time.perf_counter() - t0
 
     # 2. tune + falsify + held-out validation
@@ -398,6 +377,7 @@ def design(
         "k_estimated": [list(r) for r in start.k_estimated],
         "bandwidth": start.bandwidth,
         "u_max_box": umax_box,
+        "a2_samples": a2n,
         "uncertainty": dict(axes),
         "uncertainty_origin": box_origin,
         "uncertainty_rule": list(box_why),
@@ -411,7 +391,6 @@ def design(
         "timings": {},
         "files": files,
     }
-    timings["report"] = 0.0
     timings["total"] = time.perf_counter() - t_all
     summary["timings"] = {k: round(v, 2) for k, v in timings.items()}
     files += ["design.json", "report.html"]
@@ -423,7 +402,7 @@ def design(
         start=start,
         start_check=check_start,
         final=final_sc,
-        final_check=check(final_sc, u_max=umax_box, samples=1024, starts=4)
+        final_check=check(final_sc, u_max=umax_box, samples=a2n, starts=4)
         if final_sc is not None
         else None,
         tune_dir=out / "tune",
