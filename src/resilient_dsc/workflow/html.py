@@ -878,6 +878,7 @@ def _redo_design_page(folder: Path, summary: dict) -> Path:
     final = load_scenario(folder / "tuned.toml") if (folder / "tuned.toml").is_file() else None
     umax = summary["u_max_box"]
     a2n = int(summary.get("a2_samples", 1024))
+    a2s = 4 if a2n >= 1024 else 1
     start = StartingGains(
         tuple(s.controller for s in start_sc.subsystems),
         tuple(not g for g in summary["given_gains"]),
@@ -891,9 +892,11 @@ def _redo_design_page(folder: Path, summary: dict) -> Path:
         summary=summary,
         plant=start_sc,
         start=start,
-        start_check=check(start_sc, u_max=umax, samples=a2n, starts=4),
+        start_check=check(start_sc, u_max=umax, samples=a2n, starts=a2s),
         final=final,
-        final_check=check(final, u_max=umax, samples=a2n, starts=4) if final is not None else None,
+        final_check=check(final, u_max=umax, samples=a2n, starts=a2s)
+        if final is not None
+        else None,
         tune_dir=folder / "tune",
         map_dir=folder / "map" if (folder / "map").is_dir() else None,
     )

@@ -275,7 +275,8 @@ def design(
     pin = load_plant(plant)
     sc = pin.scenario
     a2n = int(b["a2_samples"])
-    start = starting_gains(sc, pin.given, u_max=u_max, samples=a2n)
+    a2s = 4 if a2n >= 1024 else 1  # local maximisations per psi_i,m of the A2 estimate
+    start = starting_gains(sc, pin.given, u_max=u_max, samples=a2n, starts=a2s)
     start_sc = with_start(sc, start)
     if uncertainty is None:
         axes, box_why = default_uncertainty(sc)
@@ -292,7 +293,7 @@ def design(
         "Starting gains derived by resilient-dsc design (the rule: report.html)",
     )
     umax_box = float(u_max) if u_max is not None else start.u_max
-    check_start = check(start_sc, u_max=umax_box, samples=a2n, starts=4)
+    check_start = check(start_sc, u_max=umax_box, samples=a2n, starts=a2s)
     timings["start"] = time.perf_counter() - t0
 
     # 2. tune + falsify + held-out validation
@@ -314,7 +315,8 @@ def design(
         f"profiles, falsifier in the loop, then {spec['validation']['samples']} held-out "
         "profiles ..."
     )
-    res = tune(spec, out=out / "tune", progress=progress, plots=True, workers=None)
+    # no PNGs: report.html draws the same figures, interactive (matplotlib would cost ~1/4)
+    res = tune(spec, out=out / "tune", progress=progress, plots=False, workers=None)
     rep = res.report
     timings["tune"] = time.perf_counter() - t0
     timings["tune_search"] = float(rep.get("search_wall_s", 0.0))
@@ -359,7 +361,7 @@ def design(
         n = mspec["grid"]["phi_amplitude"]["num"] * len(mspec["grid"]["phi_frequency"]["values"])
         say(f"design [4/5] robustness map: {n} cells x {mspec['random']['samples']} runs ...")
         map_dir = out / "map"
-        sweep(mspec, out=map_dir, workers=None, progress=progress, plots=True)
+        sweep(mspec, out=map_dir, workers=None, progress=progress, plots=False)
         files.append("map/")
     timings["map"] = time.perf_counter() - t0
 
@@ -402,7 +404,7 @@ def design(
         start=start,
         start_check=check_start,
         final=final_sc,
-        final_check=check(final_sc, u_max=umax_box, samples=a2n, starts=4)
+        final_check=check(final_sc, u_max=umax_box, samples=a2n, starts=a2s)
         if final_sc is not None
         else None,
         tune_dir=out / "tune",

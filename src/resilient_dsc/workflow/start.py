@@ -71,10 +71,11 @@ def starting_gains(
     *,
     u_max: float | None = None,
     samples: int = 1024,
+    starts: int = 4,
 ) -> StartingGains:
     """Gains for every subsystem of ``plant`` without its own (``given[i-1]`` False)."""
     umax = float(u_max) if u_max is not None else U_MAX_DEFAULT
-    rep = check(plant, u_max=umax, samples=samples, starts=4)
+    rep = check(plant, u_max=umax, samples=samples, starts=starts)
     k_est = tuple(tuple(float(x) for x in s.k_estimated) for s in rep.subsystems)
     for i, ks in enumerate(k_est, 1):
         for m, v in enumerate(ks, 1):
