@@ -20,11 +20,13 @@ from .sim.batch import batch_method, simulate_batch
 from .sweep import sweep
 from .tune import TuneResult
 from .warm import warm_engine
+from .workflow import DesignResult, design
 
 __version__ = "0.1.0"
 
 __all__ = [
     "DesignReport",
+    "DesignResult",
     "DominationGains",
     "FalsifyResult",
     "ProposedGains",
@@ -36,6 +38,7 @@ __all__ = [
     "__version__",
     "batch_method",
     "check",
+    "design",
     "choose_domination_L",
     "export_fmu",
     "falsify",

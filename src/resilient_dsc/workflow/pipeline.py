@@ -266,6 +266,7 @@ def design(
         raise InputError(f"--bound: must be > 0, got {bound}")
     if u_max is not None and not (math.isfinite(float(u_max)) and float(u_max) > 0):
         raise InputError(f"--u-max: must be > 0, got {u_max}")
+    _preflight(bound, u_max, requirement, uncertainty)
     timings: dict[str, float] = {}
     t_all = time.perf_counter()
 
@@ -424,6 +425,31 @@ def design(
         timings=summary["timings"],
         files=files,
         summary=summary,
+    )
+
+
+def _preflight(bound, u_max, requirement, uncertainty) -> None:
+    """Refuse bad constraints or axes before the first second of work (tune's own reader)."""
+    from ..tune import tune_spec_from_dict
+
+    cons: dict[str, object] = {"stable_bound": float(bound)}
+    if u_max is not None:
+        cons["max_abs_u"] = float(u_max)
+    if requirement is not None:
+        cons["stl"] = str(requirement)
+    axes = {"phi_amplitude": {"uniform": [0.0, 0.5]}, "phi_frequency": {"uniform": [1.0, 2.0]}}
+    if uncertainty is not None:
+        axes = {k: v for k, v in dict(uncertainty).items() if k not in ("samples", "seed")}
+    tune_spec_from_dict(
+        {
+            "scenario": "preflight",
+            "trials": 1,
+            "free": {"D": {"low": 1.0, "high": 2.0}},
+            "uncertainty": {"samples": 1, **axes},
+            "objective": {"minimize": ["max_abs_u", "iae_x1"]},
+            "constraints": cons,
+        },
+        source="design",
     )
 
 
