@@ -66,6 +66,7 @@ def tune(
     plots: bool = True,
     validate: bool = True,
     falsifier=None,
+    front_points: int | None = None,
 ) -> TuneResult:
     """Tune the free gains of ``spec`` over its training set; validate; write ``out``.
 
@@ -88,6 +89,8 @@ def tune(
     falsifier : with a ``[falsify]`` table, the function that falsifies the chosen gains
         between rounds; :func:`resilient_dsc.tune` passes
         :func:`resilient_dsc.falsify.rounds.falsify_round`
+    front_points : Pareto specs: points of the front validated besides the choice (spread
+        along it; default 8; 0: the choice and the starting gains only)
     """
     spec = as_spec(spec)
     if spec.falsify is not None and falsifier is None:  # falsify sits above tune
@@ -214,6 +217,7 @@ def tune(
             validate=validate,
             progress=progress,
             start_trial=start_trial,
+            **({} if front_points is None else {"front_points": int(front_points)}),
         )
     return TuneResult(
         out=out,

@@ -50,6 +50,7 @@ def write_outputs(
     validate: bool,
     progress: bool,
     start_trial: str | None = None,
+    front_points: int = MAX_PARETO,
 ) -> dict:
     """Everything after the search; returns the report dict (``_gains``: the chosen gains)."""
     say = (lambda m: print(m, file=sys.stderr)) if progress else (lambda m: None)
@@ -148,7 +149,7 @@ def write_outputs(
             sugg_note = "check --suggest concerns the proposed controller only"
         report["suggest_note"] = sugg_note
         if spec.pareto:
-            for t in _spread(best, MAX_PARETO):
+            for t in _spread(best, front_points) if front_points > 0 else []:
                 if chosen is None or t.number != chosen.number:
                     cands[f"pareto #{t.number}"] = gains_of(spec, base, t.params)
         say(f"tune: validating {len(cands)} gain set(s) on {len(vset)} held-out profiles ...")
@@ -207,12 +208,15 @@ def write_outputs(
 
 # ----------------------------------------------------------------------------- choosing
 def choose_trial(spec: TuneSpec, best: list):
-    """Single objective: the best trial; Pareto: the point nearest the ideal (normalised)."""
+    """Single objective: the best trial; Pareto: the point nearest the ideal, each objective
+    normalised to [0, 1] over the front on a log scale (the metrics are positive and a front
+    spans decades: on a linear scale the point nearest the ideal is pulled to the far end of
+    the objective that spans most)."""
     if not best:
         return None
     if not spec.pareto or len(best) == 1:
         return best[0]
-    vals = np.array([t.user_attrs["objective"] for t in best], dtype=float)
+    vals = np.log10(np.maximum([t.user_attrs["objective"] for t in best], 1e-300))
     lo, hi = vals.min(axis=0), vals.max(axis=0)
     norm = (vals - lo) / np.where(hi > lo, hi - lo, 1.0)
     return best[int(np.argmin(np.linalg.norm(norm, axis=1)))]

@@ -317,7 +317,9 @@ def design(
         "profiles ..."
     )
     # no PNGs: report.html draws the same figures, interactive (matplotlib would cost ~1/4)
-    res = tune(spec, out=out / "tune", progress=progress, plots=False, workers=None)
+    # the held-out runs go to the choice and the start only (front_points=0): the report shows
+    # the whole front on the training set
+    res = tune(spec, out=out / "tune", progress=progress, plots=False, workers=None, front_points=0)
     rep = res.report
     timings["tune"] = time.perf_counter() - t0
     timings["tune_search"] = float(rep.get("search_wall_s", 0.0))
