@@ -262,3 +262,30 @@ def test_report_renders_offline_in_chromium(designed, browser, tmp_path):
         page.screenshot(path=str(tmp_path / "report.png"), full_page=True)
     finally:
         page.context.close()
+
+
+def test_the_example_plant_has_no_controller_tables():
+    pin = load_plant(ROOT / "examples" / "four_machines.toml")
+    assert pin.given == (False,) * 4 and pin.scenario.orders == (2, 3, 2, 3)
+
+
+@pytest.mark.slow
+def test_a_design_that_does_not_hold_exits_5_and_writes_no_tuned_toml(tmp_path, capsys):
+    out = tmp_path / "o"
+    code = cli_main(
+        [
+            "design",
+            str(_plant(tmp_path)),
+            "--out",
+            str(out),
+            "--budget",
+            "tiny",
+            "--bound",
+            "1e-30",
+            "--no-exports",
+            "--quiet",
+        ]
+    )
+    text = capsys.readouterr().out
+    assert code == 5 and not (out / "tuned.toml").exists()
+    assert (out / "report.html").is_file() and "does not hold" in text

@@ -608,21 +608,32 @@ def map_section(page: Page, map_dir: Path, anchor: str = "map") -> None:
     page.p(
         "Every phi_i(t) replaced by 1 + a sin(w t + p_i); each cell holds the runs at that "
         "(a, w) (random phases p_i and initial-state scales). Colour: the worst ultimate bound "
-        f"of the cell over the bound {_g(bound)} (log scale: below 0 is inside the bound); a "
-        "cell is stable only if every run in it is. Hover a cell to see its runs. "
+        f"of the cell over the bound {_g(bound)} (log scale: below 0 is inside the bound), then "
+        "its worst peak |u|; a cell is stable only if every run in it is. Hover a cell to see "
+        "its runs. "
         f"{len(d)} runs, backend {_e(meta.get('backend', '?'))}."
     )
     for controller in sorted({r["controller"] for r in d}):
-        page.figure(
-            map_figure([r for r in d if r["controller"] == controller], controller, bound),
-            f"map-{controller}",
-        )
+        mine = [r for r in d if r["controller"] == controller]
+        page.figure(map_figure(mine, controller, bound), f"map-{controller}")
+        page.figure(map_figure(mine, controller, bound, "max_abs_u"), f"map-u-{controller}")
 
 
 MAP_DECADES = (-6.0, 1.0)  #: colour range of the map: log10(worst ultimate bound / bound)
+_MAP_TITLES = {
+    "ultimate_bound": "log10(worst ultimate<br>bound / bound)",
+    "max_abs_u": "log10 worst<br>peak |u|",
+}
 
 
-def map_figure(rows: list[dict], controller: str, bound: float | None = None):
+def map_figure(
+    rows: list[dict], controller: str, bound: float | None = None, metric: str = "ultimate_bound"
+):
+    """A heatmap of the worst ``metric`` of each (a, w) cell; hover: the cell's runs.
+
+    ``ultimate_bound``: log10 of the worst over ``bound`` (fixed range :data:`MAP_DECADES`);
+    ``max_abs_u``: log10 of the worst peak |u| (the range of the map).
+    """
     import plotly.graph_objects as go
 
     amps = sorted({r["phi_amplitude"] for r in rows})
@@ -632,10 +643,10 @@ def map_figure(rows: list[dict], controller: str, bound: float | None = None):
     for a_i, a in enumerate(amps):
         for w_i, w in enumerate(freqs):
             cell = [r for r in rows if r["phi_amplitude"] == a and r["phi_frequency"] == w]
-            ubs = [r["ultimate_bound"] for r in cell if r["ultimate_bound"] is not None]
+            ubs = [r[metric] for r in cell if r[metric] is not None]
             worst = max(ubs) if ubs else np.nan
             ok = all(r["status"] == "stable" for r in cell)
-            ref = bound or 1.0
+            ref = (bound or 1.0) if metric == "ultimate_bound" else 1.0
             Z[a_i, w_i] = (
                 math.log10(max(worst / ref, 1e-300)) if ubs and math.isfinite(worst) else np.nan
             )
@@ -658,13 +669,9 @@ def map_figure(rows: list[dict], controller: str, bound: float | None = None):
             text=text,
             hovertemplate="%{text}<extra></extra>",
             colorscale="Viridis",
-            zmin=MAP_DECADES[0] if bound else None,
-            zmax=MAP_DECADES[1] if bound else None,
-            colorbar={
-                "title": "log10(worst ultimate<br>bound / bound)"
-                if bound
-                else "log10 worst<br>ultimate bound"
-            },
+            zmin=MAP_DECADES[0] if bound and metric == "ultimate_bound" else None,
+            zmax=MAP_DECADES[1] if bound and metric == "ultimate_bound" else None,
+            colorbar={"title": _MAP_TITLES[metric]},
         )
     )
     for a in amps:  # mark the cells that are not stable
@@ -678,9 +685,10 @@ def map_figure(rows: list[dict], controller: str, bound: float | None = None):
                     showarrow=False,
                     font={"color": "red", "size": 18},
                 )
+    what = "worst ultimate bound" if metric == "ultimate_bound" else "worst peak |u|"
     _layout(
         fig,
-        f"Robustness map: {controller} (x: a cell that is not stable)",
+        f"Robustness map, {what}: {controller} (x: a cell that is not stable)",
         460,
         xaxis_title="phi frequency w (rad/s)",
         yaxis_title="phi amplitude a",
