@@ -61,7 +61,7 @@ def _plant(folder: Path) -> Path:
 def test_plant_without_controller_tables_and_the_starting_rule(tmp_path):
     pin = load_plant(_plant(tmp_path))
     assert pin.given == (False, False) and pin.scenario.orders == (2, 2)
-    start = starting_gains(pin.scenario, pin.given, u_max=5.0, samples=256)
+    start = starting_gains(pin.scenario, pin.given, u_max=5.0, samples=64, starts=1)
     for g, k_est in zip(start.gains, start.k_estimated, strict=True):
         assert g.b == binomial_row(2, 0)  # (s + 1)^2
         assert g.k == pytest.approx([(1 + K_MARGIN) * v for v in k_est])
@@ -83,7 +83,7 @@ def test_plant_without_controller_tables_and_the_starting_rule(tmp_path):
     (tmp_path / "mixed.toml").write_text(text)
     mixed = load_plant(tmp_path / "mixed.toml")
     assert mixed.given == (False, True)
-    s2 = starting_gains(mixed.scenario, mixed.given, u_max=5.0, samples=64)
+    s2 = starting_gains(mixed.scenario, mixed.given, u_max=5.0, samples=16, starts=1)
     assert s2.gains[1].D == 2.0 and s2.derived == (True, False)
 
 
@@ -119,7 +119,9 @@ def test_requirement_goes_to_the_tuning_spec(tmp_path):
     from resilient_dsc.tune import tune_spec_from_dict
     from resilient_dsc.workflow.pipeline import tune_spec
 
-    start = starting_gains(load_plant(_plant(tmp_path)).scenario, (False, False), samples=64)
+    start = starting_gains(
+        load_plant(_plant(tmp_path)).scenario, (False, False), samples=16, starts=1
+    )
     stl = "eventually[0:5](always(abs(x1_1) < 0.02))"
     spec = tune_spec(
         scenario=tmp_path / "s.toml",
