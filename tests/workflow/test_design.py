@@ -107,7 +107,12 @@ def test_bad_input_is_one_line(tmp_path):
     with pytest.raises(InputError, match="--budget: trials: must be > 0"):
         parse_budget("tiny,trials=0")
     assert parse_budget("tiny,validation=9")["validation"] == 9
+    dom = tmp_path / "dom.toml"
+    dom.write_text(PLANT + '[subsystems.controller]\ntype = "domination"\nL = 2.0\n')
+    with pytest.raises(InputError, match=r"subsystems\[2\].controller: design tunes the proposed"):
+        load_plant(dom)
     assert cli_main(["design", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert not (tmp_path / "o").exists()  # bad input leaves nothing behind
     # constraints and axes are read by tune's spec reader before any work
     with pytest.raises(InputError, match=r"^design: uncertainty.phi_wobble: unknown axis"):
         design(

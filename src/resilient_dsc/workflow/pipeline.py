@@ -258,7 +258,6 @@ def design(
     from ..robust_tune import tune
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     say = (lambda m: print(m, file=sys.stderr, flush=True)) if progress else (lambda m: None)
     b = parse_budget(budget)
     bound = DEFAULT_BOUND if bound is None else float(bound)
@@ -275,6 +274,7 @@ def design(
     say("design [1/5] starting gains from the plant (A2 estimate, pole placement) ...")
     pin = load_plant(plant)
     sc = pin.scenario
+    out.mkdir(parents=True, exist_ok=True)  # after the input is read: bad input leaves nothing
     a2n = int(b["a2_samples"])
     a2s = 4 if a2n >= 1024 else 1  # local maximisations per psi_i,m of the A2 estimate
     start = starting_gains(sc, pin.given, u_max=u_max, samples=a2n, starts=a2s)
