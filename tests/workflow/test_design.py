@@ -296,3 +296,24 @@ def test_a_design_that_does_not_hold_exits_5_and_writes_no_tuned_toml(tmp_path, 
     text = capsys.readouterr().out
     assert code == 5 and not (out / "tuned.toml").exists()
     assert (out / "report.html").is_file() and "does not hold" in text
+
+
+@pytest.mark.slow
+def test_a_rerun_resumes_the_same_study(designed):
+    """Rerunning the same design on its folder keeps every trial (an interrupted run resumes)."""
+    import optuna
+
+    from resilient_dsc.tune import study as st
+
+    def trials():
+        store = st.storage(designed.out / "tune")
+        names = optuna.get_all_study_names(storage=store)
+        return {n: len(optuna.load_study(study_name=n, storage=store).trials) for n in names}
+
+    before = trials()
+    start, tuned = ((designed.out / f).read_text() for f in ("start.toml", "tuned.toml"))
+    plant = designed.out.parent / "plant.toml"
+    again = design(plant, out=designed.out, budget="tiny", progress=False, binary=False)
+    assert trials() == before and again.verdict == designed.verdict
+    assert (designed.out / "start.toml").read_text() == start  # the same study's scenario
+    assert (designed.out / "tuned.toml").read_text() == tuned
