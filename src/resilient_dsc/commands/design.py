@@ -103,9 +103,11 @@ def main(args: argparse.Namespace) -> int:
         )
         sys.stdout.flush()
         return EXIT_NOT_HELD
-    stands = (
-        " (the starting gains stand: the search found nothing better)" if res.start_stands else ""
-    )
+    stands = ""
+    if res.start_stands:
+        why = res.summary["start_comparison"]["why"]
+        stands = f" (the starting gains stand, the search found nothing better: {why})"
+
     print(f"the design holds: wrote {res.tuned_path}{stands}")
     sys.stdout.flush()
     return 0

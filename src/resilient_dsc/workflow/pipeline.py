@@ -392,6 +392,7 @@ def design(
         "budget": b,
         "holds": holds,
         "start_stands": res.start_stands,
+        "start_comparison": rep.get("start_comparison"),
         "verdict": verdict,
         "timings": {},
         "files": files,
