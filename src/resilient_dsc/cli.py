@@ -10,8 +10,8 @@ Each command is one module in :mod:`resilient_dsc.commands` defining
 so commands are found by listing that package (a registry, not an if-chain). Bad input
 (:class:`~resilient_dsc.errors.InputError`) prints ``error: FILE: FIELD: what is wrong`` and
 exits 2; a run that fails prints its message and exits 3; ``falsify`` exits 4 when it finds
-a violation; ``tune`` exits 5 when the chosen gains fail validation; ``--debug`` shows
-tracebacks.
+a violation; ``tune`` exits 5 when the chosen gains fail validation, ``design`` when the
+design does not hold on the held-out profiles; ``--debug`` shows tracebacks.
 """
 
 from __future__ import annotations
