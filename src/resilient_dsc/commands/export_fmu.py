@@ -9,8 +9,8 @@ from ._args import positive
 
 NAME = "export-fmu"
 HELP = (
-    "write an FMI 2.0 FMU: the closed loop (model exchange) or, with --subsystem i, "
-    "subsystem i's sampled-data controller (co-simulation)"
+    "write an FMI 2.0 FMU: the closed loop (model exchange), with --subsystem i subsystem i's "
+    "sampled-data controller (co-simulation), or with --plant the plant alone (both)"
 )
 ORDER = 61
 
@@ -23,6 +23,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=int,
         help="export subsystem i's sampled-data controller (co-simulation FMU) instead of the "
         "closed loop (model-exchange FMU)",
+    )
+    p.add_argument(
+        "--plant",
+        action="store_true",
+        help="export the plant (1) alone as <name>_plant.fmu: inputs u{i}, outputs x{i}_{j}, "
+        "model exchange and co-simulation (docs/fmu-plant.md)",
     )
     p.add_argument(
         "--controller",
@@ -52,6 +58,7 @@ def main(args: argparse.Namespace) -> int:
         controller=args.controller,
         sample_period=args.sample_period,
         fmi_version=args.fmi_version,
+        plant=args.plant,
     )
     print(f"wrote {result.path}")
     if result.note:

@@ -18,6 +18,7 @@ from .closed_loop import ModelSource, closed_loop_model
 from .controller import STEP_TOLERANCE, controller_model
 from .model_description import FmuInfo, model_description_xml
 from .package import STATIC_SOURCES, BuildResult, static_source, write_fmu
+from .plant import BOTH_KINDS, plant_model
 
 FMI_VERSIONS = ("2",)  #: supported (FMI 3.0 is not generated: see docs/fmu.md)
 _GUID_PLACEHOLDER = "@GUID@"
@@ -38,6 +39,7 @@ def export_fmu(
     sample_period: float | None = None,
     fmi_version: str | int = "2",
     binary: bool = True,
+    plant: bool = False,
 ) -> BuildResult:
     """Write an FMU of ``scenario`` into ``out_dir`` and return what was written.
 
@@ -55,6 +57,10 @@ def export_fmu(
         Override every subsystem's controller (domination ``L`` by the gain rule).
     fmi_version : "2"
         FMI 2.0 (the only version generated).
+    plant : bool
+        Write the plant (1) alone instead, ``<name>_plant.fmu``: inputs ``u{i}``, outputs
+        ``x{i}_{j}`` with start values from ``x0``, Model Exchange and Co-Simulation in one FMU
+        (:mod:`.plant`; docs/fmu-plant.md). Not with ``subsystem`` or ``controller``.
     binary : bool
         Compile ``binaries/<platform>/`` when a C compiler is found (default); the FMU always
         carries ``sources/``. ``result.note`` says why there is no binary.
@@ -83,6 +89,8 @@ def export_fmu(
         raise InputError(
             f"{scenario.source}: subsystem: {subsystem} is not a subsystem (1..{scenario.N})"
         )
+    if plant:
+        return _export_plant(scenario, out_dir, subsystem, controller, binary, __version__)
     gains = resolve_gains(ideal_scenario(scenario), controller)
     ident = model_identifier(scenario.name)
     try:
@@ -106,6 +114,11 @@ def export_fmu(
             )
     except ValueError as exc:  # a gain C cannot carry (non-finite)
         raise InputError(f"{scenario.source}: controller: {exc}") from None
+    return _package(model, ident, text, kind, stop, tol, step, out_dir, binary, __version__)
+
+
+def _package(model, ident, text, kind, stop, tol, step, out_dir, binary, version) -> BuildResult:
+    """GUID, modelDescription.xml, sources and binary of ``model``: the FMU file."""
     sources = {"model.h": model.header, "model.c": model.source}
     sources.update({name: static_source(name) for name in STATIC_SOURCES})
     guid = _guid(model, sources)
@@ -120,11 +133,49 @@ def export_fmu(
         stop_time=float(stop),
         tolerance=tol,
         step_size=step,
-        generator=f"resilient-dsc {__version__}",
+        generator=f"resilient-dsc {version}",
     )
     xml = model_description_xml(info, list(model.variables))
     out = Path(out_dir)
     return write_fmu(out / f"{ident}.fmu", ident, xml, sources, binary=binary)
+
+
+def _export_plant(scenario, out_dir, subsystem, controller, binary, version) -> BuildResult:
+    """``<name>_plant.fmu``: the plant (1) alone (:func:`.plant.plant_model`)."""
+    from ..errors import InputError
+    from ..export_c import DEFAULT_SAMPLE_PERIOD
+    from ..realloop.options import realloop_spec
+
+    if subsystem is not None or controller is not None:
+        which = "--subsystem" if subsystem is not None else "--controller"
+        raise InputError(
+            f"{scenario.source}: {which.lstrip('-')}: --plant writes the plant alone; "
+            f"{which} does not apply"
+        )
+    if getattr(scenario, "plant_fmu", None) is not None:
+        raise InputError(
+            f"{scenario.source}: plant: the plant is an FMU already "
+            f"({scenario.plant_fmu.path}); --plant needs a plant written as psi expressions"
+        )
+    try:
+        model = plant_model(scenario, _GUID_PLACEHOLDER)
+    except ValueError as exc:  # an expression C cannot carry
+        raise InputError(f"{scenario.source}: psi: {exc}") from None
+    Ts = realloop_spec(scenario).sample_period or DEFAULT_SAMPLE_PERIOD
+    text = f"plant (1) of scenario {scenario.name!r}: inputs u_i, outputs x_i,j"
+    ident = f"{model_identifier(scenario.name)}_plant"
+    return _package(
+        model,
+        ident,
+        text,
+        BOTH_KINDS,
+        scenario.horizon,
+        _tolerance(scenario),
+        float(Ts),
+        out_dir,
+        binary,
+        version,
+    )
 
 
 def _tolerance(scenario) -> float:

@@ -32,7 +32,7 @@ class FmuInfo:
     model_identifier: str
     guid: str
     description: str
-    kind: str  #: "ModelExchange" or "CoSimulation"
+    kind: str  #: "ModelExchange", "CoSimulation" or both ("ModelExchange+CoSimulation")
     sources: tuple[str, ...]  #: C files of sources/ to compile
     stop_time: float
     tolerance: float | None = None
@@ -69,12 +69,14 @@ def model_description_xml(info: FmuInfo, variables: list[Variable]) -> str:
         "canSerializeFMUstate": "false",
         "providesDirectionalDerivative": "false",
     }
-    if info.kind == "CoSimulation":
-        kind_attrs["canHandleVariableCommunicationStepSize"] = "true"
-    kind = ET.SubElement(root, info.kind, kind_attrs)
-    files = ET.SubElement(kind, "SourceFiles")
-    for name in info.sources:
-        ET.SubElement(files, "File", {"name": name})
+    for kind_name in info.kind.split("+"):  # "ModelExchange+CoSimulation": both elements
+        attrs = dict(kind_attrs)
+        if kind_name == "CoSimulation":
+            attrs["canHandleVariableCommunicationStepSize"] = "true"
+        kind = ET.SubElement(root, kind_name, attrs)
+        files = ET.SubElement(kind, "SourceFiles")
+        for name in info.sources:
+            ET.SubElement(files, "File", {"name": name})
     units = sorted({v.unit for v in variables if v.unit})
     if units:
         defs = ET.SubElement(root, "UnitDefinitions")

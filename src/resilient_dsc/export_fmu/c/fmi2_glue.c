@@ -86,7 +86,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     snprintf(c->name, sizeof c->name, "%s", instanceName ? instanceName : "?");
     c->logging = loggingOn;
-    if (fmuType != (MODEL_IS_CS ? fmi2CoSimulation : fmi2ModelExchange)) {
+    /* MODEL_IS_CS: 0 model exchange, 1 co-simulation, 2 both (the plant of --plant) */
+    if (MODEL_IS_CS != 2 && fmuType != (MODEL_IS_CS ? fmi2CoSimulation : fmi2ModelExchange)) {
         log_error(c, "this FMU is for %s only", MODEL_IS_CS ? "co-simulation" : "model exchange");
         free(c);
         return NULL;
@@ -411,7 +412,13 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     Instance *c = (Instance *)comp;
     (void)noSetFMUStatePriorToCurrentPoint;
 #if MODEL_IS_CS
+    c->m.time = currentCommunicationPoint;
     if (model_do_step(&c->m, communicationStepSize) != 0) {
+        if (MODEL_IS_CS == 2) {
+            log_error(c, "fmi2DoStep at t = %.17g: the communication step %.17g s is not a "
+                      "positive finite step", currentCommunicationPoint, communicationStepSize);
+            return fmi2Error;
+        }
         log_error(c,
                   "fmi2DoStep at t = %.17g: the communication step %.17g s is not a positive "
                   "multiple of the sample period Ts = %.17g s",
