@@ -34,6 +34,7 @@ _TOP_KEYS = {
     "sample_period",
     "sensor",
     "actuator",  # real loop (resilient_dsc.realloop)
+    "plant",  # a plant FMU (resilient_dsc.fmuplant)
 }
 _SOLVER_KEYS = {"method", "rtol", "atol", "max_step", "divergence_bound"}
 _METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
@@ -94,6 +95,9 @@ class Scenario:
     source: str = "<python>"
     solver: tuple[tuple[str, Any], ...] = ()  #: integrator defaults of this scenario
     options: tuple[tuple[str, Any], ...] = field(default=(), compare=False)
+    #: the plant as an FMU (:class:`resilient_dsc.fmuplant.FmuPlantSpec`, from ``[plant]``);
+    #: None: the plant is the subsystems' psi expressions
+    plant_fmu: Any = None
 
     @property
     def N(self) -> int:
@@ -105,6 +109,11 @@ class Scenario:
 
     @cached_property
     def plant(self) -> Plant:
+        if self.plant_fmu is not None:  # every expression-only path refuses an FMU plant here
+            raise InputError(
+                f"{self.source}: plant: the plant is the FMU {self.plant_fmu.name}; this needs "
+                "the plant as psi expressions (docs/fmu-plant.md says what runs on an FMU)"
+            )
         return Plant(tuple(s.model for s in self.subsystems))
 
     def replace(self, **changes) -> Scenario:
@@ -185,21 +194,10 @@ def scenario_from_dict(
         fail("subsystems", "missing: add at least one [[subsystems]] table")
     if not isinstance(subs, list) or not subs or not all(isinstance(s, Mapping) for s in subs):
         fail("subsystems", "must be a non-empty array of tables ([[subsystems]])")
-    orders = []
-    for i, s in enumerate(subs, 1):
-        x0 = s.get("x0")
-        if x0 is None:
-            fail(f"subsystems[{i}].x0", "missing: the initial state, one number per state")
-        if not isinstance(x0, list):
-            fail(f"subsystems[{i}].x0", f"must be a list of numbers, got {x0!r}")
-        if len(x0) < 2:
-            fail(
-                f"subsystems[{i}].x0",
-                f"order n_{i} = len(x0) = {len(x0)}; the method needs n_i >= 2 (docs/method.md §1)",
-            )
-        orders.append(len(x0))
-    orders_t = tuple(orders)
-    specs = tuple(_subsystem(i, s, orders_t, constants, fail) for i, s in enumerate(subs, 1))
+    if "plant" in data:
+        fmu, specs = _fmu_plant(data, subs, constants, source, fail)
+    else:
+        fmu, specs = None, _expression_plant(subs, constants, fail)
     solver = _solver(data.get("solver", {}), constants, fail)
     from ..realloop.options import parse_realloop  # real loop: sample period, devices, faults
 
@@ -214,7 +212,74 @@ def scenario_from_dict(
         constants=tuple(constants.items()),
         description=description,
         source=source,
+        plant_fmu=fmu,
     )
+
+
+def _expression_plant(subs, constants, fail) -> tuple[SubsystemSpec, ...]:
+    """The subsystems of a plant given as ``x0`` and ``psi`` expressions."""
+    orders = []
+    for i, s in enumerate(subs, 1):
+        x0 = s.get("x0")
+        if x0 is None:
+            fail(f"subsystems[{i}].x0", "missing: the initial state, one number per state")
+        if not isinstance(x0, list):
+            fail(f"subsystems[{i}].x0", f"must be a list of numbers, got {x0!r}")
+        if len(x0) < 2:
+            fail(
+                f"subsystems[{i}].x0",
+                f"order n_{i} = len(x0) = {len(x0)}; the method needs n_i >= 2 (docs/method.md §1)",
+            )
+        orders.append(len(x0))
+    orders_t = tuple(orders)
+    return tuple(_subsystem(i, s, orders_t, constants, fail) for i, s in enumerate(subs, 1))
+
+
+def _fmu_plant(data, subs, constants, source, fail):
+    """``[plant]`` (a plant FMU, :mod:`resilient_dsc.fmuplant.spec`) and its subsystems:
+    ``order``, ``input``, ``output``, ``sensitivity`` and the controller, no ``x0``/``psi``.
+
+    Each subsystem's model carries ``x0 = (1, ..., 1)``: the scale of the ``[plant.start]``
+    values (what the ``x0_scale`` axes multiply; the FMU owns the initial state)."""
+    from ..fmuplant.spec import SUBSYSTEM_KEYS, parse_plant
+
+    known = (_SUB_KEYS - {"x0", "psi"}) | SUBSYSTEM_KEYS
+    specs = []
+    for i, s in enumerate(subs, 1):
+        pre = f"subsystems[{i}]."
+        for key in ("x0", "psi"):
+            if key in s:
+                fail(pre + key, f"the plant is the FMU of [plant]: remove {key} (give order)")
+        _unknown(s, known, pre, fail)
+        n = s.get("order")
+        if n is None:
+            fail(pre + "order", "missing: n_i, the controller's observer dimension (>= 2)")
+        if isinstance(n, bool) or not isinstance(n, int) or n < 2:
+            fail(pre + "order", f"must be an integer >= 2 (docs/method.md §1), got {n!r}")
+        for key in ("input", "output"):
+            if key in s and not (isinstance(s[key], str) and s[key]):
+                fail(pre + key, f"must be the name of an FMU variable, got {s[key]!r}")
+        if "sensitivity" not in s:
+            fail(
+                pre + "sensitivity",
+                "missing: phi_i(t) as an expression in t, e.g. '1 + 0.3*sin(t)'",
+            )
+        phi, phi_text = _expression(
+            s["sensitivity"], pre + "sensitivity", frozenset({"t"}), constants, _phi_hint, fail
+        )
+        _phi_at_start(phi, pre + "sensitivity", fail)
+        model = SubsystemModel(x0=(1.0,) * n, psi=(), sensitivity=phi)
+        gains = _controller(s.get("controller"), pre + "controller", n, constants, fail)
+        specs.append(SubsystemSpec(model, gains, (), phi_text))
+    spec = parse_plant(
+        data["plant"],
+        subs,
+        source=source,
+        number=lambda value, fld: _number(value, fld, constants, fail),
+        fail=fail,
+        sampled="sample_period" in data,
+    )
+    return spec, tuple(specs)
 
 
 def _solver(table, constants, fail) -> tuple[tuple[str, Any], ...]:

@@ -14,6 +14,7 @@ from ..errors import InputError
 from ..scenarios import Scenario, load_scenario
 from ..scenarios.schema import ScenarioError
 from .closed_loop import ClosedLoop
+from .fmu_path import run_fmu_loop
 from .reference import (
     COMPILED_ONLY_METHODS,
     RawTrajectory,
@@ -100,6 +101,8 @@ def simulate_loop(
         max_nfev=max_nfev,
     )
     gains = resolve_gains(scenario, controller)
+    if scenario.plant_fmu is not None:  # a plant FMU: sim/fmu_path.py (reference integrators)
+        return _fmu_loop(scenario, gains, t_grid, opts, method is None, signals, progress)
     loop = ClosedLoop(scenario.plant, [make_controller(g) for g in gains])
     choice = None
     if backend is None:
@@ -140,6 +143,25 @@ def simulate_loop(
     if Ls:
         info["domination_L"] = [g.L if isinstance(g, DominationGains) else None for g in gains]
     return assemble_result(scenario, loop, raw, info)
+
+
+def _fmu_loop(scenario, gains, t_grid, opts, auto, signals, progress) -> SimulationResult:
+    """A run of a scenario whose plant is an FMU (:func:`.fmu_path.run_fmu_loop`); with no
+    method named, the explicit pair of the automatic choice for ``opts.rtol``."""
+    why = "as given"
+    if auto:
+        opts = replace(
+            opts, method=AUTO_EXPLICIT_TIGHT if opts.rtol < TIGHT_RTOL else AUTO_EXPLICIT
+        )
+        why = f"auto: FMU plant on the reference integrators, {opts.method} for rtol {opts.rtol:g}"
+    from .progress import reporter
+
+    with reporter(progress) as report:
+        result = run_fmu_loop(scenario, gains, t_grid, opts, assemble_result, progress=report)
+    result.stats["choice"] = why
+    if signals is not None:  # summary() needs the full per-subsystem signals: all are kept
+        result.stats["note"] = "signals: an FMU-plant run stores every signal"
+    return result
 
 
 def _require_finite_start(scenario: Scenario, loop: ClosedLoop, X0: np.ndarray) -> None:
