@@ -249,7 +249,7 @@ def _real(variables, name, fld, fmu, fail):
 
 def _no_feedthrough(md, outputs: list[str], inputs: set[str], fmu: str, fail: Fail) -> None:
     """An output that depends directly on an input of the loop would be an algebraic loop."""
-    for i, o in enumerate(md.outputs, 1):
+    for o in md.outputs:
         if o.variable.name not in outputs or o.dependencies is None:
             continue
         direct = sorted(d.name for d in o.dependencies if d.name in inputs)
