@@ -21,6 +21,7 @@ from ..scenarios import Scenario, load_scenario
 from ..sim.reference import integrate_reference
 from ..sim.result import SimulationResult
 from ..sim.simulate import assemble_result, resolve_gains, run_settings
+from .fmu_sampled import simulate_fmu_realloop
 from .loop import DeviceClosedLoop, integrate_sampled
 from .options import RealLoopSpec, realloop_spec
 
@@ -112,6 +113,8 @@ def simulate_realloop(
             f"{scenario.source}: sample_period: noise and quantisation act at the samples; "
             "give sample_period (or --sample-period) to use them"
         )
+    if scenario.plant_fmu is not None:  # a plant FMU: realloop/fmu_sampled.py
+        return simulate_fmu_realloop(scenario, gains, controllers, spec, t_grid, opts, info)
     engine, note = choose_backend(scenario, spec, backend, opts.method, float(t_grid[-1]))
     if note:
         info["backend_note"] = note
