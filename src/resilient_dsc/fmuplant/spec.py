@@ -222,6 +222,13 @@ def _read_description(path: Path, fail: Fail):
         fail("plant.fmu", f"{path.name} is not an FMU (not a zip archive: {exc})")
     if "modelDescription.xml" not in names:
         fail("plant.fmu", f"{path.name} is not an FMU (no modelDescription.xml in the archive)")
+    version = _fmi_version(path, fail)
+    if version != "2.0":
+        fail(
+            "plant.fmu",
+            f"{path.name} is an FMI {version} FMU; the plant must be FMI 2.0 (export it as "
+            "FMI 2.0 Model Exchange or Co-Simulation)",
+        )
     try:
         from fmpy import read_model_description
     except ImportError:
@@ -232,6 +239,19 @@ def _read_description(path: Path, fail: Fail):
         text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         fail("plant.fmu", f"{path.name} is not a readable FMU ({text})")
     return md, names
+
+
+def _fmi_version(path: Path, fail: Fail) -> str:
+    """The ``fmiVersion`` of the archive's model description (read before the full parse)."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        with zipfile.ZipFile(path) as zf, zf.open("modelDescription.xml") as fh:
+            for _, el in ET.iterparse(fh, events=("start",)):
+                return str(el.get("fmiVersion", "?"))
+    except (ET.ParseError, OSError, zipfile.BadZipFile) as exc:
+        fail("plant.fmu", f"{path.name} is not an FMU (modelDescription.xml: {exc})")
+    return "?"
 
 
 def _real(variables, name, fld, fmu, fail):

@@ -42,7 +42,16 @@ from ..errors import InputError
 from ..scenarios import Scenario, load_scenario
 from ..scenarios.expr import Binary, Call, Expr, Num, Var
 from .result import SETTLING_THRESHOLD, STATUS_MESSAGES, ULTIMATE_WINDOW
-from .simulate import BACKENDS, choose_method, resolve_gains, run_settings, simulate_loop
+from .simulate import (
+    AUTO_EXPLICIT,
+    AUTO_EXPLICIT_TIGHT,
+    BACKENDS,
+    TIGHT_RTOL,
+    choose_method,
+    resolve_gains,
+    run_settings,
+    simulate_loop,
+)
 
 VARIATION_KEYS = ("x0", "x0_scale", "gains", "phi_amplitude", "phi_sine")
 SINE_KEYS = ("amplitude", "frequency", "phase")
@@ -282,6 +291,8 @@ def simulate_batch(
         divergence_bound=divergence_bound,
         max_nfev=max_nfev,
     )
+    if scenario.plant_fmu is not None:  # an FMU plant: run by run, each its own FMU instance
+        return _fmu_runs(scenario, variations, controller, given, progress, return_trajectories)
     choice = "as given"
     if method is None:  # simulate's automatic choice of the method: the same steps
         method, why = _choose(
@@ -324,6 +335,7 @@ def _choose(scenario, variations, controller, backend, workers, given, trajector
     """simulate's choice for the base scenario, then LSODA's probe where it applies."""
     method, why = _auto_method(scenario, controller, given)
     big = backend == "compiled" and not trajectories and len(variations) >= PROBE_MIN_RUNS
+    big = big and scenario.plant_fmu is None  # an FMU plant runs by run (no compiled probe)
     fixed_gains = not any("gains" in v for v in variations)  # LSODA's cost moves with them
     if big and fixed_gains and method in PROBED:
         method, why = _probe_multistep(
@@ -379,10 +391,23 @@ def _auto_method(scenario: Scenario, controller, given: dict) -> tuple[str, str]
 
     solver = {k: v for k, v in given.items() if k not in ("horizon", "output_step")}
     grid, opts = run_settings(scenario, given["horizon"], given["output_step"], **solver)
+    if scenario.plant_fmu is not None:  # the explicit pair simulate takes for an FMU plant
+        pair = AUTO_EXPLICIT_TIGHT if opts.rtol < TIGHT_RTOL else AUTO_EXPLICIT
+        return pair, f"FMU plant on the reference integrators, rtol {opts.rtol:g}"
     gains = resolve_gains(scenario, controller)
     return choose_method(
         ClosedLoop(scenario.plant, [make_controller(g) for g in gains]), opts, grid
     )
+
+
+def _fmu_runs(scenario, variations, controller, given, progress, trajectories) -> list[dict]:
+    """A batch of an FMU-plant scenario: every variation through ``simulate_loop`` in this
+    process (its own FMU instance per run; a failing FMU is that run's ``failed`` row)."""
+    runs = _one_by_one(scenario, variations, controller, "reference", given, progress)
+    for run in runs:
+        res = run["result"] if trajectories else run.pop("result")
+        run["stats"].update(method=res.stats.get("method"), choice=res.stats.get("choice"))
+    return runs
 
 
 def _one_by_one(scenario, variations, controller, backend, given, progress) -> list[dict]:
