@@ -270,7 +270,9 @@ def check(
     faults = _faults(scenario)
     reports = []
     for i, spec in enumerate(scenario.subsystems, 1):
-        say(f"subsystem {i}: A3 on [0, {scenario.horizon:g}] s, A2 for {spec.model.n} psi ...")
+        say(
+            f"subsystem {i}: A3 on [0, {scenario.horizon:g}] s, A2 for {len(spec.model.psi)} psi ..."
+        )
         a3 = sensitivity_bounds(spec.model.sensitivity, i, scenario.horizon, source=src)
         a3 = _with_fault(a3, faults[i - 1], scenario.horizon)
         g = spec.controller
@@ -300,6 +302,11 @@ def check(
         "these gains, not that the loop is unstable",
         "the kappa condition needs M_Phi and iota of the proof and is not evaluable",
     ]
+    if scenario.plant_fmu is not None:  # a plant FMU has no psi expressions to sample
+        notes.append(
+            f"A2 is not evaluable: the plant is the FMU {scenario.plant_fmu.name} (no psi "
+            "expressions); the observer, gain (Theorem 1) and A3 conditions are checked"
+        )
     if any(not isinstance(s.controller, ProposedGains) for s in scenario.subsystems):
         notes.append(
             "Theorem 1 concerns the proposed controller: domination subsystems get "

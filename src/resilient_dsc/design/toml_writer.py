@@ -97,8 +97,26 @@ def scenario_to_toml(scenario: Scenario, header: str = "") -> str:
     doc.add("output_step", float(scenario.output_step))
     if scenario.constants:
         doc.add("constants", _table({k: float(v) for k, v in scenario.constants}))
+    fmu = scenario.plant_fmu
+    if fmu is not None:  # a plant FMU: [plant] (absolute path) and order/input/output
+        plant = _table({"fmu": fmu.path, "interface": fmu.interface})
+        if fmu.start:
+            plant.add("start", _table({n: float(v) for n, v, _ in fmu.start}))
+        doc.add("plant", plant)
     subsystems = tomlkit.aot()
-    for s in scenario.subsystems:
+    for i, s in enumerate(scenario.subsystems):
+        if fmu is not None:
+            sub = _table(
+                {
+                    "order": s.model.n,
+                    "input": fmu.inputs[i],
+                    "output": fmu.outputs[i],
+                    "sensitivity": _text(s.sensitivity_text, s.model.sensitivity),
+                }
+            )
+            sub.add("controller", _table(_controller(s.controller)))
+            subsystems.append(sub)
+            continue
         texts = s.psi_text or [""] * s.model.n
         psi = tomlkit.array()
         psi.extend(_text(t, e) for t, e in zip(texts, s.model.psi, strict=True))

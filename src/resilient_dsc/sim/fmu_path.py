@@ -45,6 +45,11 @@ def start_values(scenario) -> tuple[tuple[str, float, int], ...]:
             "values; only x0_scale (one factor for all of them) applies, not per-state x0"
         )
     (scale,) = values
+    if scale != 1.0 and not spec.start:
+        raise InputError(
+            f"{scenario.source}: x0_scale: an FMU plant's x0_scale multiplies its [plant.start] "
+            "values and there are none: list the initial-state variables in [plant.start]"
+        )
     return spec.start if scale == 1.0 else scaled_start(spec, scale)
 
 
