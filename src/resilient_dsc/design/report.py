@@ -270,9 +270,8 @@ def check(
     faults = _faults(scenario)
     reports = []
     for i, spec in enumerate(scenario.subsystems, 1):
-        say(
-            f"subsystem {i}: A3 on [0, {scenario.horizon:g}] s, A2 for {len(spec.model.psi)} psi ..."
-        )
+        npsi = len(spec.model.psi)  # 0 for a plant FMU
+        say(f"subsystem {i}: A3 on [0, {scenario.horizon:g}] s, A2 for {npsi} psi ...")
         a3 = sensitivity_bounds(spec.model.sensitivity, i, scenario.horizon, source=src)
         a3 = _with_fault(a3, faults[i - 1], scenario.horizon)
         g = spec.controller

@@ -64,12 +64,16 @@ def run_fmu_loop(
     health=None,
     u_max=None,
     progress=None,
+    compiled: bool = False,
 ) -> SimulationResult:
     """One continuous-time run of ``scenario`` (its plant an FMU) with ``gains``.
 
     ``assemble``: :func:`~resilient_dsc.sim.simulate.assemble_result` (passed in: this module
     sits below ``simulate``). ``health``/``u_max``: per-subsystem sensor-fault and saturation
     hooks of the real loop's continuous devices (then ``ucmd{i}`` is recorded too).
+    ``compiled``: with RK45 and no sensor faults, the whole run in one compiled call
+    (:mod:`.fmu_fast`: SciPy's RK45 ported, the laws and the FMI calls from compiled code);
+    otherwise, and always with other methods, SciPy driving :meth:`FmuClosedLoop.rhs`.
     """
     spec = scenario.plant_fmu
     if spec.interface != "model_exchange":
@@ -105,23 +109,34 @@ def run_fmu_loop(
         except FmuError as exc:
             return _failed_at_start(scenario, controllers, t0, str(exc), info, assemble)
 
+        inner, signals_at = loop.rhs, loop.signals_at
+
         def rhs(t, X):
             try:
-                return loop.rhs(t, X)
+                return inner(t, X)
             except FmuError as exc:
                 failed.append(exc)
                 raise
 
-        raw = integrate_reference(rhs, X0, t_grid, opts, progress=progress)
+        if compiled and health is None and opts.method == "RK45":
+            raw = _whole_run_compiled(loop, scenario, t_grid, opts)
+        else:
+            raw = integrate_reference(rhs, X0, t_grid, opts, progress=progress)
         if failed:  # the FMU's own message, status failed (not a math error of ours)
             raw.status = raw.stats["status"] = "failed"
             raw.failure = failure_record(None, raw.failure["time"], None, str(failed[-1]))
         raw.stats["plant"] = "fmu"
+        whole = raw.stats.get("backend") == "compiled"
+        raw.stats["rhs"] = (
+            "compiled: RK45, laws and FMI calls in one Numba call" if whole else "python"
+        )
         K, N = raw.t.size, len(controllers)
         rec = {k: np.full((K, N), np.nan) for k in ("u", "ucmd", "y", "phi", "x1")}
+        if getattr(raw, "recorded", None) is not None:
+            rec, K = raw.recorded, 0  # recorded by the compiled run
         for r in range(K):
             try:
-                values = loop.signals_at(float(raw.t[r]), raw.X[r])
+                values = signals_at(float(raw.t[r]), raw.X[r])
             except (FmuError, ArithmeticError, ValueError):
                 continue  # the failure row: the FMU cannot evaluate it
             for key, v in zip(("u", "ucmd", "y", "phi", "x1"), values, strict=True):
@@ -135,6 +150,53 @@ def run_fmu_loop(
     for i in range(N):
         result.signals.setdefault(f"x{i + 1}_1", rec["x1"][:, i].copy())
     return result
+
+
+def _whole_run_compiled(loop, scenario, t_grid, opts) -> RawTrajectory:
+    """RK45 run of :func:`.fmu_fast.run_compiled` (one compiled call) as a trajectory."""
+    import time
+
+    from ..fmuplant.instance import STATUS
+    from . import fmu_fast as ff
+
+    start = time.perf_counter()
+    exprs = [s.model.sensitivity for s in scenario.subsystems]
+    status, detail, nfev, steps, t, X, t_last, y_last, signals = ff.run_compiled(
+        loop, exprs, t_grid, opts
+    )
+    failure, name = None, "ok"
+    bound = f"|value| exceeded the divergence bound {opts.divergence_bound:g}"
+    if status == ff.DIVERGED:
+        name, failure = "diverged", failure_record(detail, t_last, float(y_last[detail]), bound)
+    elif status == ff.NONFINITE:
+        name = "nonfinite"
+        failure = failure_record(detail, t_last, None, "the state or its derivative became NaN")
+    elif status == ff.FAILED:
+        name, failure = "failed", failure_record(None, t_last, None, "step size too small")
+    elif status == ff.BUDGET:
+        cause = f"more than max_nfev = {opts.max_nfev} right-hand-side calls"
+        name, failure = "failed", failure_record(None, t_last, None, cause)
+    elif status == ff.FMI:
+        call = ff.CALLS.get(detail // 10, "an FMI call")
+        text = loop.fmu._text(call, f"returned {STATUS.get(detail % 10, detail % 10)}")
+        name, failure = "failed", failure_record(None, t_last, None, text)
+    if failure is not None and t_last > t[-1]:
+        t = np.append(t, t_last)
+        X = np.vstack([X, y_last])
+    stats = {
+        "backend": "compiled",
+        "method": "RK45",
+        "rtol": opts.rtol,
+        "atol": opts.atol,
+        "max_step": opts.max_step,
+        "nfev": int(nfev),
+        "steps": int(steps),
+        "status": name,
+        "wall_s": time.perf_counter() - start,
+    }
+    raw = RawTrajectory(np.asarray(t, float), np.asarray(X, float), name, failure, stats)
+    raw.recorded = signals(raw.t, raw.X)
+    return raw
 
 
 def _failed_at_start(scenario, controllers, t0, message, info, assemble) -> SimulationResult:

@@ -102,7 +102,7 @@ def simulate_loop(
     )
     gains = resolve_gains(scenario, controller)
     if scenario.plant_fmu is not None:  # a plant FMU: sim/fmu_path.py (reference integrators)
-        return _fmu_loop(scenario, gains, t_grid, opts, method is None, signals, progress)
+        return _fmu_loop(scenario, gains, t_grid, opts, method is None, signals, progress, backend)
     loop = ClosedLoop(scenario.plant, [make_controller(g) for g in gains])
     choice = None
     if backend is None:
@@ -145,9 +145,10 @@ def simulate_loop(
     return assemble_result(scenario, loop, raw, info)
 
 
-def _fmu_loop(scenario, gains, t_grid, opts, auto, signals, progress) -> SimulationResult:
+def _fmu_loop(scenario, gains, t_grid, opts, auto, signals, progress, backend) -> SimulationResult:
     """A run of a scenario whose plant is an FMU (:func:`.fmu_path.run_fmu_loop`); with no
-    method named, the explicit pair of the automatic choice for ``opts.rtol``."""
+    method named, the explicit pair of the automatic choice for ``opts.rtol``; the compiled
+    right-hand side (:mod:`.fmu_fast`) unless ``backend="reference"`` or Numba is missing."""
     why = "as given"
     if auto:
         opts = replace(
@@ -157,7 +158,15 @@ def _fmu_loop(scenario, gains, t_grid, opts, auto, signals, progress) -> Simulat
     from .progress import reporter
 
     with reporter(progress) as report:
-        result = run_fmu_loop(scenario, gains, t_grid, opts, assemble_result, progress=report)
+        result = run_fmu_loop(
+            scenario,
+            gains,
+            t_grid,
+            opts,
+            assemble_result,
+            progress=report,
+            compiled=backend != "reference" and numba_available(),
+        )
     result.stats["choice"] = why
     if signals is not None:  # summary() needs the full per-subsystem signals: all are kept
         result.stats["note"] = "signals: an FMU-plant run stores every signal"
