@@ -90,14 +90,20 @@ def test_start_values_and_x0_scale_reach_the_fmu(osc_dir, tmp_path):
     (tmp_path / "s.toml").write_text(text)
     sc = load_scenario(tmp_path / "s.toml")
     runs = simulate_batch(
-        sc, [{}, {"x0_scale": 0.5}], horizon=0.2, rtol=1e-8, atol=1e-10, return_trajectories=True
+        sc,
+        [{}, {"x0_scale": 0.5}],
+        horizon=0.2,
+        rtol=1e-8,
+        atol=1e-10,
+        backend="reference",
+        return_trajectories=True,
     )
     assert [r["status"] for r in runs] == ["ok", "ok"]
     assert runs[0]["result"]["x1_1"][0] == pytest.approx(0.4)
     assert runs[1]["result"]["x1_1"][0] == pytest.approx(0.2)
     assert runs[1]["result"]["x2_1"][0] == pytest.approx(-0.3)  # not in [plant.start]
     with pytest.raises(InputError, match="x0_scale"):
-        simulate_batch(sc, [{"x0": [[0.1, 0.0], [0.2, 0.0]]}], horizon=0.2)
+        simulate_batch(sc, [{"x0": [[0.1, 0.0], [0.2, 0.0]]}], horizon=0.2, backend="reference")
 
 
 def test_a_failing_fmu_ends_its_run_as_failed_with_its_message(osc_dir, tmp_path):
@@ -108,12 +114,12 @@ def test_a_failing_fmu_ends_its_run_as_failed_with_its_message(osc_dir, tmp_path
     shutil.copy(osc_dir / "oscillators.fmu", tmp_path)
     (tmp_path / "s.toml").write_text(text)
     sc = load_scenario(tmp_path / "s.toml")
-    r = simulate(sc, horizon=1.0, rtol=1e-8, atol=1e-10)
+    r = simulate(sc, horizon=1.0, rtol=1e-8, atol=1e-10, backend="reference")
     assert r.status == "failed" and "deliberate failure" in r.message
     assert 0.29 < r.t[-1] <= 0.31 and np.isfinite(r["u1"][:-1]).all()
     r = simulate(sc, horizon=1.0, sample_period=0.01, rtol=1e-8, atol=1e-10)
     assert r.status == "failed" and "deliberate failure" in r.message
-    runs = simulate_batch(sc, [{"phi_amplitude": 0.5}, {}], horizon=0.5)
+    runs = simulate_batch(sc, [{"phi_amplitude": 0.5}, {}], horizon=0.5, backend="reference")
     assert [r["status"] for r in runs] == ["failed", "failed"]
     assert all("deliberate failure" in r["message"] for r in runs)
 
@@ -219,3 +225,24 @@ def test_expression_only_paths_say_the_plant_is_an_fmu(ex2_dir, tmp_path):
         cli(["export-fmu", str(ex2_dir / "example2_fmu.toml"), "--plant", "--out", str(tmp_path)])
         == 2
     )
+
+
+@pytest.mark.slow
+def test_compiled_whole_run_matches_the_reference_and_reports_fmu_failures(osc_dir, tmp_path):
+    """The one-call compiled RK45 run (first call compiles, then cached) against the Python
+    right-hand side on SciPy's RK45: the same steps, the same numbers to rounding."""
+    sc = load_scenario(osc_dir / "oscillators_fmu.toml")
+    kw = dict(method="RK45", rtol=1e-8, atol=1e-10, horizon=2.0)
+    a = simulate(sc, backend="reference", **kw)
+    b = simulate(sc, backend="compiled", **kw)
+    assert a.ok and b.ok and b.stats["backend"] == "compiled"
+    assert a.stats["nfev"] == b.stats["nfev"]
+    assert _worst(a, b, 2) < 1e-9
+    text = (osc_dir / "oscillators_fmu.toml").read_text()
+    start = 'fmu = "oscillators.fmu"\n[plant.start]\nfail_time = 0.3\n'
+    text = text.replace('fmu = "oscillators.fmu"\n', start)
+    shutil.copy(osc_dir / "oscillators.fmu", tmp_path)
+    (tmp_path / "s.toml").write_text(text)
+    r = simulate(load_scenario(tmp_path / "s.toml"), backend="compiled", **kw)
+    assert r.status == "failed" and "deliberate failure" in r.message
+    assert 0.29 < r.t[-1] <= 0.31

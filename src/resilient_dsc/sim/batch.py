@@ -292,7 +292,9 @@ def simulate_batch(
         max_nfev=max_nfev,
     )
     if scenario.plant_fmu is not None:  # an FMU plant: run by run, each its own FMU instance
-        return _fmu_runs(scenario, variations, controller, given, progress, return_trajectories)
+        return _fmu_runs(
+            scenario, variations, controller, backend, given, progress, return_trajectories
+        )
     choice = "as given"
     if method is None:  # simulate's automatic choice of the method: the same steps
         method, why = _choose(
@@ -400,10 +402,11 @@ def _auto_method(scenario: Scenario, controller, given: dict) -> tuple[str, str]
     )
 
 
-def _fmu_runs(scenario, variations, controller, given, progress, trajectories) -> list[dict]:
+def _fmu_runs(scenario, variations, controller, backend, given, progress, trajectories):
     """A batch of an FMU-plant scenario: every variation through ``simulate_loop`` in this
-    process (its own FMU instance per run; a failing FMU is that run's ``failed`` row)."""
-    runs = _one_by_one(scenario, variations, controller, "reference", given, progress)
+    process (its own FMU instance per run, the compiled whole run unless ``backend`` is
+    ``"reference"``; a failing FMU is that run's ``failed`` row)."""
+    runs = _one_by_one(scenario, variations, controller, backend, given, progress)
     for run in runs:
         res = run["result"] if trajectories else run.pop("result")
         run["stats"].update(method=res.stats.get("method"), choice=res.stats.get("choice"))
