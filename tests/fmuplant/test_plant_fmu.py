@@ -246,3 +246,20 @@ def test_compiled_whole_run_matches_the_reference_and_reports_fmu_failures(osc_d
     r = simulate(load_scenario(tmp_path / "s.toml"), backend="compiled", **kw)
     assert r.status == "failed" and "deliberate failure" in r.message
     assert 0.29 < r.t[-1] <= 0.31
+
+
+@pytest.mark.slow
+def test_example_script_runs_the_round_trip(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parents[2] / "examples" / "fmu_plant.py"
+    proc = subprocess.run(
+        [sys.executable, str(script), "--horizon", "1", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("FMU plant ok") == 2
