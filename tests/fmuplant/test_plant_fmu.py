@@ -225,6 +225,9 @@ def test_expression_only_paths_say_the_plant_is_an_fmu(ex2_dir, tmp_path):
         cli(["export-fmu", str(ex2_dir / "example2_fmu.toml"), "--plant", "--out", str(tmp_path)])
         == 2
     )
+    assert cli(["export-fmu", str(ex2_dir / "example2_fmu.toml"), "--out", str(tmp_path)]) == 2
+    path = ex2_dir / "example2_fmu.toml"
+    assert cli(["export-fmu", str(path), "--subsystem", "1", "--out", str(tmp_path)]) == 0
 
 
 @pytest.mark.slow

@@ -89,6 +89,12 @@ def export_fmu(
         raise InputError(
             f"{scenario.source}: subsystem: {subsystem} is not a subsystem (1..{scenario.N})"
         )
+    if subsystem is None and not plant and getattr(scenario, "plant_fmu", None) is not None:
+        raise InputError(
+            f"{scenario.source}: plant: the plant is the FMU {scenario.plant_fmu.name}; the "
+            "closed-loop FMU needs it as psi expressions (export a controller with --subsystem "
+            "i and connect it to your FMU)"
+        )
     if plant:
         return _export_plant(scenario, out_dir, subsystem, controller, binary, __version__)
     gains = resolve_gains(ideal_scenario(scenario), controller)
