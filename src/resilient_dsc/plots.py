@@ -396,7 +396,18 @@ def plot_states(
         lines = [
             _Line(k, results[k], name, controller_label(k, results[k], subsystem), _style(k, p))
             for p, k in enumerate(order)
+            if name in results[k]  # a plant FMU records x_{i,1} (its output) only
         ]
+        if not lines:
+            ax.text(
+                0.5,
+                0.5,
+                f"{name}: not an output of the plant FMU",
+                ha="center",
+                va="center",
+                transform=ax.transAxes,
+            )
+            continue
         _draw_axes(ax, lines, _ylabel([name], units))
         ax.tick_params(labelbottom=True)
     fig.suptitle(title if title is not None else f"Subsystem {subsystem}")
@@ -443,6 +454,8 @@ def plot_estimates(
             _Line(run, result, x, signal_symbol(x), {"color": "C0", "lw": 1.6, "ls": "-"}),
             _Line(run, result, xh, signal_symbol(xh), {"color": "C1", "lw": 1.4, "ls": "--"}),
         ]
+        if x not in result:  # a plant FMU records x_{i,1} (its output) only
+            lines = lines[1:]
         ref: list[np.ndarray] = []
         if reference is not None and not result.ok:
             ref = [reference[nm] for nm in (x, xh) if nm in reference]
