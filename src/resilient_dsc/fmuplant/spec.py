@@ -110,9 +110,13 @@ def parse_plant(
     if not isinstance(raw, str) or not raw.strip():
         fail("plant.fmu", f"must be a file name, got {raw!r}")
     base = Path(source).parent if source and not source.startswith("<") else Path.cwd()
-    path = (base / raw).resolve()
-    if not path.is_file():
-        fail("plant.fmu", f"no such file: {path}")
+    try:
+        path = (base / raw).resolve()
+        found = path.is_file()
+    except (OSError, ValueError):  # a NUL byte, a name too long for the file system
+        found = False
+    if not found:
+        fail("plant.fmu", f"no such file: {base / raw}")
     md, names = _read_description(path, fail)
     version = str(md.fmiVersion)
     if version != "2.0":
