@@ -266,3 +266,33 @@ def test_example_script_runs_the_round_trip(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.count("FMU plant ok") == 2
+
+
+@pytest.mark.slow
+def test_two_worker_sweep_and_falsify_run_on_a_plant_fmu(ex2_dir, tmp_path):
+    """Each Dask worker loads the FMU itself; falsify's worst case is written with [plant]."""
+    pytest.importorskip("dask.distributed")
+    shutil.copy(ex2_dir / "example2_plant.fmu", tmp_path)
+    shutil.copy(ex2_dir / "example2_fmu.toml", tmp_path)
+    (tmp_path / "sweep.toml").write_text(
+        'scenario = "example2_fmu.toml"\ncontrollers = ["proposed"]\nhorizon = 6.0\n'
+        "stable_bound = 0.5\nrtol = 1e-6\natol = 1e-9\n[grid]\n"
+        "phi_amplitude = {values = [0.0, 0.5]}\nphi_frequency = {values = [1.0, 5.0]}\n"
+    )
+    out = tmp_path / "sweep"
+    args = ["sweep", str(tmp_path / "sweep.toml"), "--out", str(out), "--workers", "2"]
+    assert cli([*args, "--no-plots", "--quiet"]) == 0
+    import pyarrow.parquet as pq
+
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    assert len(rows) == 4 and all(r["status"] in ("stable", "unstable") for r in rows)
+    (tmp_path / "falsify.toml").write_text(
+        'name = "f"\nscenario = "example2_fmu.toml"\ncontroller = "proposed"\nhorizon = 6.0\n'
+        'trials = 4\nseed = 1\nsampler = "random"\nbatch = 2\nrtol = 1e-6\natol = 1e-9\n'
+        "[uncertainty]\nphi_amplitude = {uniform = [0.0, 0.9]}\n"
+        "phi_frequency = {loguniform = [0.2, 20.0]}\n[violation]\nstable_bound = 0.1\n"
+    )
+    code = cli(["falsify", str(tmp_path / "falsify.toml"), "--out", str(tmp_path / "f")])
+    assert code in (0, 4)
+    worst = load_scenario(tmp_path / "f" / "worst.toml")
+    assert worst.plant_fmu is not None and worst.plant_fmu.name == "example2_plant.fmu"
