@@ -296,3 +296,10 @@ def test_two_worker_sweep_and_falsify_run_on_a_plant_fmu(ex2_dir, tmp_path):
     assert code in (0, 4)
     worst = load_scenario(tmp_path / "f" / "worst.toml")
     assert worst.plant_fmu is not None and worst.plant_fmu.name == "example2_plant.fmu"
+
+
+def test_check_says_a2_needs_expressions_and_checks_the_rest(ex2_dir, capsys):
+    cli(["check", str(ex2_dir / "example2_fmu.toml"), "--u-max", "30"])
+    out = capsys.readouterr().out
+    assert "A2 is not evaluable: the plant is the FMU example2_plant.fmu" in out
+    assert "D > 4*omega1" in out and "A_s Hurwitz" in out and "A3: phi_1 in" in out

@@ -18,6 +18,7 @@ from typing import Any
 
 from ..control.gains import DominationGains, GainError, Gains, ProposedGains
 from ..errors import InputError
+from ..fmuplant.spec import SUBSYSTEM_KEYS, parse_plant
 from ..model.plant import Plant, SubsystemModel, psi_hint, psi_variables
 from .expr import FUNCTIONS, Expr, ExpressionError, Num, parse
 
@@ -241,8 +242,6 @@ def _fmu_plant(data, subs, constants, source, fail):
 
     Each subsystem's model carries ``x0 = (1, ..., 1)``: the scale of the ``[plant.start]``
     values (what the ``x0_scale`` axes multiply; the FMU owns the initial state)."""
-    from ..fmuplant.spec import SUBSYSTEM_KEYS, parse_plant
-
     known = (_SUB_KEYS - {"x0", "psi"}) | SUBSYSTEM_KEYS
     specs = []
     for i, s in enumerate(subs, 1):
