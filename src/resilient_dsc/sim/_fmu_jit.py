@@ -121,13 +121,16 @@ def run(
     ovr,
     uvr,
     umax,
+    consts,
 ):  # noqa: E501  # pragma: no cover
     n = X0.size
     N = kinds.size
     G = grid.size
     out = np.empty((G, n))
     out[0] = X0
-    o, u, phi = np.zeros(N), np.zeros(N), np.zeros(N)
+    o, u = np.zeros(N), np.zeros(N)
+    phi = np.empty(N + consts.size)  # phi_i(t) first, then the expressions' numbers
+    phi[N:] = consts
     xb, db = np.zeros(max(nx, 1))[:nx], np.zeros(max(nx, 1))[:nx]
     K = np.zeros((7, n))
     t = grid[0]
@@ -346,7 +349,7 @@ def run(
 
 
 @numba.njit(error_model="numpy", cache=True)
-def record(fT, fS, fG, fR, fD, fphi, comp, t, X, nx, kinds, ns, offs, P, ovr, uvr, umax):  # noqa: E501  # pragma: no cover
+def record(fT, fS, fG, fR, fD, fphi, comp, t, X, nx, kinds, ns, offs, P, ovr, uvr, umax, consts):  # noqa: E501  # pragma: no cover
     R, n = X.shape
     N = kinds.size
     U, Y, PH, O = (
@@ -355,7 +358,9 @@ def record(fT, fS, fG, fR, fD, fphi, comp, t, X, nx, kinds, ns, offs, P, ovr, uv
         np.full((R, N), np.nan),
         np.full((R, N), np.nan),
     )  # noqa: E501
-    o, u, phi = np.zeros(N), np.zeros(N), np.zeros(N)
+    o, u = np.zeros(N), np.zeros(N)
+    phi = np.empty(N + consts.size)
+    phi[N:] = consts
     xb, db = np.zeros(max(nx, 1))[:nx], np.zeros(max(nx, 1))[:nx]
     dX = np.zeros(n)
     for r in range(R):
@@ -387,8 +392,8 @@ def record(fT, fS, fG, fR, fD, fphi, comp, t, X, nx, kinds, ns, offs, P, ovr, uv
             )
             == 0
         ):  # noqa: E501
-            U[r], PH[r], O[r] = u, phi, o
-            Y[r] = phi * o
+            U[r], PH[r], O[r] = u, phi[:N], o
+            Y[r] = phi[:N] * o
     return U, Y, PH, O
 
 

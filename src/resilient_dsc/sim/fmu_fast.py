@@ -131,20 +131,48 @@ def _make_runner():
 _phi_cache: dict[str, object] = {}
 
 
+def _numbers_as_slots(e, consts: list[float], N: int):
+    """``e`` with every number (but a power's exponent, which ``emit`` special-cases) replaced
+    by the slot ``v[N + k]``, its value appended to ``consts``: one compiled function per
+    expression shape, whatever its numbers (a sweep's or a tuning study's phi_i)."""
+    from ..scenarios.expr import Binary, Call, Num, Unary, Var
+
+    if isinstance(e, Num):
+        consts.append(float(e.value))
+        return Var(f"_c{N + len(consts) - 1}")
+    if isinstance(e, Unary):
+        return Unary(e.op, _numbers_as_slots(e.operand, consts, N))
+    if isinstance(e, Binary):
+        left = _numbers_as_slots(e.left, consts, N)
+        right = e.right if e.op == "**" and isinstance(e.right, Num) else None
+        if right is None:
+            right = _numbers_as_slots(e.right, consts, N)
+        return Binary(e.op, left, right)
+    if isinstance(e, Call):
+        return Call(e.func, tuple(_numbers_as_slots(a, consts, N) for a in e.args))
+    return e
+
+
 def phi_pointer(exprs):
-    """A C function ``phi(t, out)`` writing phi_i(t) (Numba ``cfunc`` of the emitted
-    expressions, compiled once per set of expressions and process), as a ctypes pointer."""
+    """``(fn, consts)``: a C function ``phi(t, v)`` writing phi_i(t) into ``v[:N]`` from the
+    numbers in ``v[N:]`` = ``consts`` (a Numba ``cfunc`` of the emitted expressions, compiled
+    once per expression shape and process)."""
     import math
 
     import numba
 
     from ..scenarios.expr import emit
 
-    body = [f"    v[{i}] = {emit(e, {'t': 't'})}" for i, e in enumerate(exprs)]
+    N = len(exprs)
+    consts: list[float] = []
+    shaped = [_numbers_as_slots(e, consts, N) for e in exprs]
+    slots = {"t": "t", **{f"_c{N + k}": f"v[{N + k}]" for k in range(len(consts))}}
+    body = [f"    v[{i}] = {emit(e, slots)}" for i, e in enumerate(shaped)]
     key = "\n".join(body)
+    values = np.asarray(consts, float)
     hit = _phi_cache.get(key)
     if hit is not None:
-        return hit[1]
+        return hit[1], values
 
     def _sign(v):  # pragma: no cover - compiled
         return 1.0 if v > 0 else -1.0 if v < 0 else 0.0
@@ -159,13 +187,13 @@ def phi_pointer(exprs):
         "_sign": numba.njit(_sign),
         "_pow": numba.njit(error_model="numpy")(_pow),
     }
-    src = f"def phi_c(t, p):\n    v = numba.carray(p, {len(exprs)}, dtype=np.float64)\n{key}\n"
+    src = f"def phi_c(t, p):\n    v = numba.carray(p, {N + len(consts)}, dtype=np.float64)\n{key}\n"
     # generated from the validated trees by ``emit`` (numbers, t, operators, whitelisted calls)
     exec(compile(src, "<resilient_dsc.fmu_phi_c>", "exec"), env)  # noqa: S102
     cf = numba.cfunc(numba.types.void(numba.types.float64, numba.types.voidptr))(env["phi_c"])
     fn = _function(cf.address, "void", ("float64", "uintp"))
     _phi_cache[key] = (cf, fn)  # the cfunc stays alive with its function value
-    return fn
+    return fn, values
 
 
 def run_compiled(loop, exprs, t_grid, opts):
@@ -187,7 +215,7 @@ def run_compiled(loop, exprs, t_grid, opts):
     offs = np.asarray(loop.ctrl_offsets, np.int64)
     umax = np.array([np.inf if m is None else float(m) for m in loop._umax])
     X0 = loop.initial_state(float(t_grid[0]))
-    phi = phi_pointer(exprs)
+    phi, consts = phi_pointer(exprs)
     ovr = np.asarray(fmu.spec.output_vrs, np.uint32)
     uvr = np.asarray(fmu.spec.input_vrs, np.uint32)
     tables = (fmu.nx, kinds, ns, offs, P, ovr, uvr, umax)
@@ -203,13 +231,14 @@ def run_compiled(loop, exprs, t_grid, opts):
         float(opts.divergence_bound),
         int(opts.max_nfev or 0),
         *tables,
+        consts,
     )
     fmu.time = float(t_last)
 
     def signals(t, X):
         """``{"u", "y", "phi", "x1"}`` rows at times ``t`` and states ``X`` (NaN where the
         FMU cannot evaluate a row)."""
-        U, Y, PH, O = record(*fns, phi, fmu._component, np.asarray(t, float), X, *tables)
+        U, Y, PH, O = record(*fns, phi, fmu._component, np.asarray(t, float), X, *tables, consts)
         return {"u": U, "ucmd": U, "y": Y, "phi": PH, "x1": O}
 
     return (
