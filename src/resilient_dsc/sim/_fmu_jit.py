@@ -1,23 +1,35 @@
-"""The compiled parts of :mod:`resilient_dsc.sim.fmu_fast` (imported on first use: Numba).
+"""The compiled parts of :mod:`resilient_dsc.sim.fmu_fast` (the source of a generated module).
 
-Module-level functions with ``cache=True``: compiled once per machine for every FMU (the FMI
-functions come in as first-class function values keyed by their signature alone).
+Not imported as a package module: :func:`resilient_dsc.sim.fmu_fast._make_runner` writes this
+text, keyed by the hash of ``control/laws.py``, ``jitlaws.py``, this file and the Numba
+version, into the engine's cache folder (:func:`resilient_dsc.sim._fast.modules.load_module`)
+and imports it from there, so its ``cache=True`` machine code is compiled once per machine for
+every FMU and never outlives a change of the laws (the FMI functions come in as first-class
+function values keyed by their signature alone).
 """
 
 from __future__ import annotations
 
 import numba
-import numba.experimental.function_type  # noqa: F401 - registers typeof of the protocol
 import numpy as np
-from numba import types
 
-from ._fast.jitlaws import domination_rhs, dsc_rhs
-from .fmu_fast import _A as A
-from .fmu_fast import _B as B
-from .fmu_fast import _C as C
-from .fmu_fast import _E as E
-from .fmu_fast import _P as Pd
-from .fmu_fast import BUDGET, DIVERGED, FAILED, FMI, MAX_FACTOR, MIN_FACTOR, NONFINITE, OK, SAFETY
+from resilient_dsc.sim._fast.jitlaws import domination_rhs, dsc_rhs
+from resilient_dsc.sim.fmu_fast import _A as A
+from resilient_dsc.sim.fmu_fast import _B as B
+from resilient_dsc.sim.fmu_fast import _C as C
+from resilient_dsc.sim.fmu_fast import _E as E
+from resilient_dsc.sim.fmu_fast import _P as Pd
+from resilient_dsc.sim.fmu_fast import (
+    BUDGET,
+    DIVERGED,
+    FAILED,
+    FMI,
+    MAX_FACTOR,
+    MIN_FACTOR,
+    NONFINITE,
+    OK,
+    SAFETY,
+)
 
 
 @numba.njit(error_model="numpy", cache=True)
@@ -395,16 +407,3 @@ def record(fT, fS, fG, fR, fD, fphi, comp, t, X, nx, kinds, ns, offs, P, ovr, uv
             U[r], PH[r], O[r] = u, phi[:N], o
             Y[r] = phi[:N] * o
     return U, Y, PH, O
-
-
-class CFunction(types.WrapperAddressProtocol):
-    """A C function pointer with its Numba signature (a first-class function value)."""
-
-    def __init__(self, address: int, sig):
-        self._address, self._sig = int(address), sig
-
-    def __wrapper_address__(self) -> int:
-        return self._address
-
-    def signature(self):
-        return self._sig

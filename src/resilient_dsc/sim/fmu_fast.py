@@ -115,17 +115,48 @@ def _signature(ret, args):
     return getattr(types, ret)(*(getattr(types, a) for a in args))
 
 
+_CFunction = None
+
+
 def _function(address: int, ret: str, args: tuple[str, ...]):
     """A C function at ``address`` as a Numba first-class function value."""
-    from ._fmu_jit import CFunction
+    global _CFunction
+    if _CFunction is None:
+        import numba.experimental.function_type  # noqa: F401 - registers the protocol's typeof
+        from numba import types
 
-    return CFunction(address, _signature(ret, args))
+        class CFunction(types.WrapperAddressProtocol):
+            """A C function pointer with its Numba signature."""
+
+            def __init__(self, address: int, sig):
+                self._address, self._sig = int(address), sig
+
+            def __wrapper_address__(self) -> int:
+                return self._address
+
+            def signature(self):
+                return self._sig
+
+        _CFunction = CFunction
+    return _CFunction(address, _signature(ret, args))
 
 
 def _make_runner():
-    from . import _fmu_jit
+    """``(run, record)`` of the generated module (see :mod:`._fmu_jit`'s docstring)."""
+    import hashlib
+    from pathlib import Path
 
-    return _fmu_jit.run, _fmu_jit.record
+    import numba
+
+    from ..control import laws
+    from ._fast.modules import load_module
+
+    here = Path(__file__).parent
+    deps = Path(laws.__file__).read_text() + (here / "_fast" / "jitlaws.py").read_text()
+    key = hashlib.sha256(deps.encode()).hexdigest()[:16]
+    text = (here / "_fmu_jit.py").read_text()
+    mod = load_module(f"# key: numba {numba.__version__}, laws.py + jitlaws.py {key}\n{text}")
+    return mod.run, mod.record
 
 
 _phi_cache: dict[str, object] = {}
