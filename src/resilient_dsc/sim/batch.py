@@ -46,6 +46,7 @@ from .choice import PROBE_GAIN as PROBE_GAIN  # re-exported (documented here)
 from .choice import (
     PROBE_METHOD,
     choose_method,
+    explicit_choice,
     probe_applies,
     probe_budget,
     probe_picks,
@@ -296,6 +297,18 @@ def simulate_batch(
         divergence_bound=divergence_bound,
         max_nfev=max_nfev,
     )
+    if scenario.plant_fmu is not None:  # an FMU plant: run by run, each its own FMU instance
+        return _fmu_runs(
+            scenario,
+            variations,
+            controller,
+            backend,
+            grid,
+            opts,
+            method is not None,
+            progress,
+            return_trajectories,
+        )
     choice = "as given"
     if method is None:  # simulate's automatic choice of the method: the same steps
         chosen, why = _choose(
@@ -335,9 +348,12 @@ def batch_method(
 
 def _choose(scenario, variations, controller, backend, workers, grid, opts, trajectories):
     """simulate's choice for the base scenario (:func:`.choice.choose_method`), then the
-    multistep method's probe where it applies (:func:`.choice.probe_applies`)."""
+    multistep method's probe where it applies (:func:`.choice.probe_applies`; never for an
+    FMU plant, which runs run by run)."""
     method, why = _auto_method(scenario, controller, grid, opts)
-    if probe_applies(method, backend, len(variations), trajectories, variations):
+    if scenario.plant_fmu is None and probe_applies(
+        method, backend, len(variations), trajectories, variations
+    ):
         method, why = _probe_multistep(
             scenario, variations, controller, workers, grid, replace(opts, method=method), why
         )
@@ -368,19 +384,36 @@ def _auto_method(scenario: Scenario, controller, grid, opts: SolverOptions) -> t
     from ..control import make_controller
     from .closed_loop import ClosedLoop
 
+    if scenario.plant_fmu is not None:  # the explicit pair simulate takes for an FMU plant
+        return explicit_choice(opts), f"FMU plant on the reference integrators, rtol {opts.rtol:g}"
     gains = resolve_gains(scenario, controller)
     return choose_method(
         ClosedLoop(scenario.plant, [make_controller(g) for g in gains]), opts, grid
     )
 
 
-def _one_by_one(scenario, variations, controller, backend, grid, opts, progress) -> list[dict]:
+def _fmu_runs(scenario, variations, controller, backend, grid, opts, given, progress, trajectories):
+    """A batch of an FMU-plant scenario: every variation through the continuous loop in this
+    process (its own FMU instance per run, the compiled whole run unless ``backend`` is
+    ``"reference"``; a failing FMU is that run's ``failed`` row)."""
+    runs = _one_by_one(
+        scenario, variations, controller, backend, grid, opts, progress, method_given=given
+    )
+    for run in runs:
+        res = run["result"] if trajectories else run.pop("result")
+        run["stats"].update(method=res.stats.get("method"), choice=res.stats.get("choice"))
+    return runs
+
+
+def _one_by_one(
+    scenario, variations, controller, backend, grid, opts, progress, method_given=True
+) -> list[dict]:
     require_ideal(scenario)
     base_gains = resolve_gains(scenario, controller)  # gain rule once, then fixed
     out = []
     for k, var in enumerate(variations):
         sc = apply_variation(scenario.with_gains(base_gains), var, k)
-        res = run_loop(sc, grid, opts, method_given=True, backend=backend)
+        res = run_loop(sc, grid, opts, method_given=method_given, backend=backend)
         out.append(
             {
                 "run": k,

@@ -14,9 +14,10 @@ from ..errors import InputError
 from ..integrators import REGISTRY, driver_entry
 from ..scenarios import Scenario, load_scenario
 from ..scenarios.schema import ScenarioError
-from .choice import PathChoice, choose_method, fallback
+from .choice import PathChoice, choose_method, explicit_choice, fallback
 from .choice import fast_filter_rate as fast_filter_rate  # re-exported
 from .closed_loop import ClosedLoop
+from .fmu_path import run_fmu_loop
 from .options import SolverOptions
 from .options import solver_options as _options
 from .reference import RawTrajectory, integrate_reference
@@ -122,6 +123,10 @@ def run_loop(
     options value); ``method_given``: ``opts.method`` was named by the caller (else, with
     ``backend`` unset, the automatic choice takes the method)."""
     gains = resolve_gains(scenario, controller)
+    if scenario.plant_fmu is not None:  # a plant FMU: sim/fmu_path.py (reference integrators)
+        return _fmu_loop(
+            scenario, gains, t_grid, opts, not method_given, signals, progress, backend
+        )
     loop = ClosedLoop(scenario.plant, [make_controller(g) for g in gains])
     choice = None
     if backend is None:
@@ -171,6 +176,32 @@ def require_ideal(scenario: Scenario) -> None:
             f"{scenario.source}: the scenario has real-loop devices (sample_period, sensor, "
             "actuator or fault tables): run it with resilient_dsc.simulate"
         )
+
+
+def _fmu_loop(scenario, gains, t_grid, opts, auto, signals, progress, backend) -> SimulationResult:
+    """A run of a scenario whose plant is an FMU (:func:`.fmu_path.run_fmu_loop`); with no
+    method named, the explicit pair of the automatic choice for ``opts.rtol``; the compiled
+    right-hand side (:mod:`.fmu_fast`) unless ``backend="reference"`` or Numba is missing."""
+    why = "as given"
+    if auto:
+        opts = replace(opts, method=explicit_choice(opts))
+        why = f"auto: FMU plant on the reference integrators, {opts.method} for rtol {opts.rtol:g}"
+    from .progress import reporter
+
+    with reporter(progress) as report:
+        result = run_fmu_loop(
+            scenario,
+            gains,
+            t_grid,
+            opts,
+            assemble_result,
+            progress=report,
+            compiled=backend != "reference" and numba_available(),
+        )
+    result.stats["choice"] = why
+    if signals is not None:  # summary() needs the full per-subsystem signals: all are kept
+        result.stats["note"] = "signals: an FMU-plant run stores every signal"
+    return result
 
 
 def _require_finite_start(scenario: Scenario, loop: ClosedLoop, X0: np.ndarray) -> None:
