@@ -229,9 +229,9 @@ def numba_available() -> bool:
 
 
 #: with the engine's entry point not yet compiled on this machine (once, for every plant), the
-#: automatic choice runs loops up to this many states on the reference path (compiling an
-#: entry point takes ~20-70 s on a 2-core machine, ~50x a reference run of Example 2 at rtol
-#: 1e-6); larger loops compile
+#: automatic choice runs loops up to this many states on the reference path (the first
+#: compiled run of Example 2 from an empty cache takes ~57 s on a quiet 2-core machine,
+#: docs/performance.md, against ~1-2 s for a reference run at rtol 1e-6); larger loops compile
 COLD_MAX_STATES = 200
 
 
@@ -272,8 +272,9 @@ def choose_path(
     code for this scenario's expression shapes is compiled already (in this process or in
     the disk cache, :func:`compiled_cached`; the cache is shared by every later process,
     gain, initial state and tolerance) or the loop has more than 200 states; otherwise the
-    reference path, with a ``note`` saying why. Measured here: a cold compile of Example 2
-    takes ~120 s on the loaded 2-core machine, a reference run at rtol 1e-6 ~1-2 s, so a
+    reference path, with a ``note`` saying why. Measured here (docs/performance.md): the first
+    compiled run of Example 2 from an empty cache takes ~57 s on a quiet 2-core machine, a
+    reference run at rtol 1e-6 ~1-2 s, so a
     small cold loop runs once on the reference path rather than wait; a warm process loads
     the cached code in ~1 s and then runs in milliseconds.
 
