@@ -105,7 +105,11 @@ def collect() -> dict[str, np.ndarray]:
         )
         _put(out, f"split/{method}", split)
     _put(out, "budget/RK45", simulate("example2", horizon=HORIZON, max_nfev=800, **c))
-    _put(out, "budget/LSODA", simulate("example2", horizon=HORIZON, max_nfev=500, method="LSODA", **c))
+    _put(
+        out,
+        "budget/LSODA",
+        simulate("example2", horizon=HORIZON, max_nfev=500, method="LSODA", **c),
+    )
     _put(out, "diverged/RK45", simulate("example2", horizon=HORIZON, divergence_bound=1.2, **c))
     variations = [
         {},

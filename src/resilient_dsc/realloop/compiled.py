@@ -24,34 +24,39 @@ import numpy as np
 from ..errors import InputError
 from ..model.plant import Plant
 from ..scenarios.expr import Binary, Call, Expr, Num, Var
+from ..sim._fast.contract import (
+    C_FIDX,
+    C_FTIME,
+    C_FVAL,
+    C_H,
+    C_NFEV,
+    C_ROWS,
+    C_STATUS,
+    C_STEPS,
+    C_T,
+    FAULT_COLUMNS,
+    LY_PLANT,
+    METRICS_SIZE,
+    ST_NFEV,
+    ST_OK,
+)
 from ..sim.closed_loop import ClosedLoop
 from ..sim.reference import ReferenceOptions, failure_record
 from .faults import DropoutFault, RampFault, StepFault
 from .loop import SampledTrajectory, sample_times
 from .options import RealLoopSpec
 
-#: fault kinds of the compiled fault table (see sampled_src)
-FAULT_CODES = {"step": 1.0, "ramp": 2.0, "dropout": 3.0}
-
 #: most dropout windows a continuous-time run turns into an expression (beyond: reference)
 MAX_DROPOUT_WINDOWS = 200
 
 
 def fault_table(spec: RealLoopSpec) -> np.ndarray:
-    """``FH`` (N, 6): ``[kind, time, p1..p4]`` per subsystem (see ``sampled_src``)."""
-    fh = np.zeros((spec.N, 6))
+    """``FH`` (N, 6): the row ``[kind, time, p1..p4]`` of each subsystem's fault
+    (:meth:`~.faults.StepFault.table_row`; no fault: zeros), read by ``fault_health``."""
+    fh = np.zeros((spec.N, len(FAULT_COLUMNS)))
     for i, f in enumerate(spec.faults):
-        if f is None:
-            continue
-        if isinstance(f, StepFault):
-            fh[i, :4] = (FAULT_CODES["step"], f.time, f.value, f.width)
-        elif isinstance(f, RampFault):
-            floor = math.nan if f.floor is None else f.floor
-            fh[i, :4] = (FAULT_CODES["ramp"], f.time, f.rate, floor)
-        elif isinstance(f, DropoutFault):
-            fh[i] = (FAULT_CODES["dropout"], f.time, f.period, f.duration, f.floor, f.width)
-        else:  # pragma: no cover - the registry has three kinds
-            raise TypeError(f"unknown fault {f!r}")
+        if f is not None:
+            fh[i] = f.table_row()
     return fh
 
 
@@ -123,17 +128,22 @@ def integrate_sampled_compiled(
         *args,
     )
     wall = time.perf_counter() - start
-    code = int(C[6])
-    filled = int(C[11])
+    code = int(C[C_STATUS])
+    filled = int(C[C_ROWS])
     status = STATUS_CODES[code][0]
     if bad_input >= 0:
-        failure = failure_record(
-            int(C[7]), float(C[8]), None, f"the input u{bad_input + 1} became NaN or infinite"
-        )
+        cause = f"the input u{bad_input + 1} became NaN or infinite"
+        failure = failure_record(int(C[C_FIDX]), float(C[C_FTIME]), None, cause)
     else:
-        failure = failure_dict(code, C[7], C[8], C[9], opts)
-    Tr, X, U, UC, YM, PH, YO = (np.array(a[:filled]) for a in rows)
-    held = {"u": U, "ucmd": UC, "ymeas": YM, "phi": PH, "y": YO}
+        failure = failure_dict(code, C[C_FIDX], C[C_FTIME], C[C_FVAL], opts)
+    Tr, X = np.array(rows.T[:filled]), np.array(rows.X[:filled])
+    held = {
+        "u": np.array(rows.U[:filled]),
+        "ucmd": np.array(rows.UCMD[:filled]),
+        "ymeas": np.array(rows.YMEAS[:filled]),
+        "phi": np.array(rows.PHI[:filled]),
+        "y": np.array(rows.Y[:filled]),
+    }
     stats = {
         **run_stats(opts, C, status, wall),
         "loop": "sampled",
@@ -289,50 +299,54 @@ def integrate_device_compiled(
     slow = 0
     stall = None
     while True:
-        t_before, nfev_before, steps_before = float(C[0]), float(C[2]), float(C[3])
+        t_before, nfev_before, steps_before = float(C[C_T]), float(C[C_NFEV]), float(C[C_STEPS])
         t_stop = min(t_end, max(t_stop, t_before) + piece)
         began = time.perf_counter()
         advance(prep.S, t_grid, rec, C, Y, F, t_stop, *args, band)
         spent = time.perf_counter() - began
         if progress is not None:
-            progress(float(C[0]), t_end, int(C[2]))
-        if C[6] != 0 or C[0] >= t_end:
+            progress(float(C[C_T]), t_end, int(C[C_NFEV]))
+        if C[C_STATUS] != ST_OK or C[C_T] >= t_end:
             break
-        advanced = float(C[0]) - t_before
-        calls = float(C[2]) - nfev_before
-        projected = calls / advanced * (t_end - float(C[0])) if advanced > 0 else 0.0
+        advanced = float(C[C_T]) - t_before
+        calls = float(C[C_NFEV]) - nfev_before
+        projected = calls / advanced * (t_end - float(C[C_T])) if advanced > 0 else 0.0
         slow = slow + 1 if projected > STALL_NFEV else 0
         if slow >= STALL_PIECES and not stiff:
             # explicit steps capped by stability: hand the carry to the stiff method
-            switched = (float(C[0]), advanced / max(1.0, float(C[3]) - steps_before))
+            switched = (float(C[C_T]), advanced / max(1.0, float(C[C_STEPS]) - steps_before))
             C, F = _to_rosenbrock(mod, C, Y, F)
             args = driver_args(replace(opts, method=STIFF_METHOD))
             advance = mod.rosenbrock_carry
             stiff, slow = True, 0
             continue
         if slow >= STALL_PIECES:
-            stall = (float(C[0]), advanced / max(1.0, float(C[3]) - steps_before), projected)
+            stall = (
+                float(C[C_T]),
+                advanced / max(1.0, float(C[C_STEPS]) - steps_before),
+                projected,
+            )
             break
         piece *= min(4.0, PIECE_WALL_S / spent) if spent > 0 else 4.0
         piece = max(piece, (t_end - t0) * 1e-9)
     wall = time.perf_counter() - start
-    code = int(C[6])
-    rows = int(C[11])
-    metrics = np.empty((N, 5))
-    mod.finish_metrics(
-        rec, rows, code == 0 and stall is None, Y, prep.layout.sysint, ULTIMATE_WINDOW, metrics
-    )
+    code = int(C[C_STATUS])
+    rows = int(C[C_ROWS])
+    metrics = np.empty((N, METRICS_SIZE))
+    ok = code == ST_OK and stall is None
+    mod.finish_metrics(rec, rows, ok, Y, prep.layout.sysint, ULTIMATE_WINDOW, metrics)
     status = STATUS_CODES[code][0]
-    failure = failure_dict(code, C[7], C[8], C[9], opts)
-    budget_spent = stall is None and code == 4 and default_budget
+    failure = failure_dict(code, C[C_FIDX], C[C_FTIME], C[C_FVAL], opts)
+    budget_spent = stall is None and code == ST_NFEV and default_budget
     if budget_spent:
         # the step size collapsed inside one piece: the same diagnosis as a stall
-        h = float(C[1])
-        stall = (float(C[0]), h, float(C[2]) / max(1.0, float(C[3])) * (t_end - float(C[0])) / h)
-        rows = rows - 1 if rows > 0 and rec[0][rows - 1] == C[0] else rows
+        h, t_now = float(C[C_H]), float(C[C_T])
+        pace = float(C[C_NFEV]) / max(1.0, float(C[C_STEPS]))
+        stall = (t_now, h, pace * (t_end - t_now) / h)
+        rows = rows - 1 if rows > 0 and rec.T[rows - 1] == C[C_T] else rows
     if stall is not None:
         status, failure = _stall_failure(
-            loop, prep, mod, Y, stall, t_end, rec[0][:rows], rec[1][:rows]
+            loop, prep, mod, Y, stall, t_end, rec.T[:rows], rec.Xs[:rows]
         )
         if budget_spent:
             failure["cause"] += f"; stopped after the budget of {DEVICE_MAX_NFEV:.0e} calls"
@@ -347,7 +361,7 @@ def integrate_device_compiled(
         ),
         "first_call_in_process": fresh,
     }
-    T, Xs, U, Yo, PHo = rec[0], rec[1], rec[2], rec[3], rec[4]
+    T, Xs, U, Yo, PHo = rec.T, rec.Xs, rec.U, rec.Yo, rec.PHo
     cols: dict[str, np.ndarray] = {}
     for k, name in enumerate(names):
         cols[name] = Xs[:rows, k].copy()
@@ -355,8 +369,8 @@ def integrate_device_compiled(
         for m, i in enumerate(out_idx[group].tolist()):
             cols[f"{group}{i + 1}"] = arr[:rows, m].copy()
     if stall is not None:  # append the stalled state (not on the grid) as the last row
-        row = _row_at(mod, prep.S, float(C[0]), Y, N)
-        T = np.append(T[:rows], C[0])
+        row = _row_at(mod, prep.S, float(C[C_T]), Y, N)
+        T = np.append(T[:rows], C[C_T])
         for k, name in enumerate(names):
             cols[name] = np.append(cols[name], Y[store[k]])
         for group in ("u", "y", "phi"):
@@ -372,8 +386,8 @@ def integrate_device_compiled(
 
 
 def _to_rosenbrock(mod, C: np.ndarray, Y: np.ndarray, F: np.ndarray):
-    """The explicit driver's carry as a ROS34PW2 carry (same time, step, counters, rows;
-    f at the current state; no Jacobian yet)."""
+    """The explicit driver's carry as a ROS34PW2 carry (the driver's slots come first in
+    both: same time, step, counters, rows; f at the current state; no Jacobian yet)."""
     Cr, _, Fr = mod.new_carry_rosenbrock(Y)
     Cr[: C.size] = C
     Fr[: Y.size] = F[: Y.size]
@@ -386,7 +400,7 @@ def _row_at(mod, S, t: float, Y: np.ndarray, N: int) -> dict:
     u, phi = np.zeros(N), np.zeros(N)
     mod._rhs_call(t, Y, dX, S, u, phi)
     si = S.layout
-    return {"u": u, "phi": phi, "y": np.array([phi[i] * Y[si[i, 1]] for i in range(N)])}
+    return {"u": u, "phi": phi, "y": np.array([phi[i] * Y[si[i, LY_PLANT]] for i in range(N)])}
 
 
 #: a stalled run is called "diverged" when its largest state grew at least GROWTH_FACTOR-fold

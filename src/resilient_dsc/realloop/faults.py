@@ -14,8 +14,11 @@ shapes (``t0`` = ``time``, ``w`` = ``width``, ``w = 0`` means an ideal jump):
   ``d`` = ``duration``), 1 elsewhere; with ``w > 0`` each edge is a linear ramp of length ``w``
   inside the dropout window.
 
-Faults are plain functions evaluated by the real-loop integrators (no expression parser, no
-eval). :func:`fault_bounds` gives the A3 quantities (docs/method.md §1) of the faulted
+Faults are plain data evaluated by the real-loop integrators (no expression parser, no
+eval): ``health(t)`` of every shape is the one function
+:func:`resilient_dsc.sim._fast.health.fault_health` of the fault's row ``[kind, time,
+p1..p4]`` (:meth:`StepFault.table_row`), which the compiled sampled-data loop runs too.
+:func:`fault_bounds` gives the A3 quantities (docs/method.md §1) of the faulted
 sensitivity over a horizon for the checker in :mod:`resilient_dsc.design`: ``phi_lo``,
 ``phi_hi`` and the largest ``|dphi/dt|``. An ideal jump (``width = 0``) has ``|dphi/dt| = inf``
 at the jump: A3 is violated in the strict sense, and the bound says so."""
@@ -24,6 +27,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+from ..sim._fast.contract import FAULT_DROPOUT, FAULT_RAMP, FAULT_STEP
+from ..sim._fast.health import fault_health
 
 FAULT_TYPES = ("step", "ramp", "dropout")
 
@@ -52,13 +58,13 @@ class StepFault:
 
     kind = "step"
 
+    def table_row(self) -> tuple[float, ...]:
+        """The fault-table row ``[kind, time, value, width, 0, 0]`` (see ``sim._fast.contract``)."""
+        return (FAULT_STEP, float(self.time), float(self.value), float(self.width), 0.0, 0.0)
+
     def health(self, t: float) -> float:
-        """``h(t)``."""
-        if t < self.time:
-            return 1.0
-        if self.width > 0 and t < self.time + self.width:
-            return 1.0 + (self.value - 1.0) * (t - self.time) / self.width
-        return self.value
+        """``h(t)`` (:func:`~resilient_dsc.sim._fast.health.fault_health` of the row)."""
+        return fault_health(self.table_row(), t)
 
     def bounds(self, horizon: float) -> tuple[float, float, float]:
         """``(h_min, h_max, max |dh/dt|)`` on ``[0, horizon]`` (exact)."""
@@ -92,11 +98,13 @@ class RampFault:
         if self.floor is not None and not _finite("floor", self.floor) < 1:
             raise ValueError(f"floor: must be < 1 (the health the drift ends at), got {self.floor}")
 
+    def table_row(self) -> tuple[float, ...]:
+        """The fault-table row ``[kind, time, rate, floor (NaN: none), 0, 0]``."""
+        floor = math.nan if self.floor is None else float(self.floor)
+        return (FAULT_RAMP, float(self.time), float(self.rate), floor, 0.0, 0.0)
+
     def health(self, t: float) -> float:
-        if t <= self.time:
-            return 1.0
-        h = 1.0 - self.rate * (t - self.time)
-        return h if self.floor is None else max(self.floor, h)
+        return fault_health(self.table_row(), t)
 
     def bounds(self, horizon: float) -> tuple[float, float, float]:
         if horizon <= self.time:
@@ -131,19 +139,19 @@ class DropoutFault:
                 f"width: must be in [0, duration/2 = {self.duration / 2}] s, got {self.width}"
             )
 
+    def table_row(self) -> tuple[float, ...]:
+        """The fault-table row ``[kind, time, period, duration, floor, width]``."""
+        return (
+            FAULT_DROPOUT,
+            float(self.time),
+            float(self.period),
+            float(self.duration),
+            float(self.floor),
+            float(self.width),
+        )
+
     def health(self, t: float) -> float:
-        if t < self.time:
-            return 1.0
-        s = math.fmod(t - self.time, self.period)
-        if s >= self.duration:
-            return 1.0
-        w = self.width
-        if w > 0:
-            if s < w:
-                return 1.0 + (self.floor - 1.0) * s / w
-            if s > self.duration - w:
-                return 1.0 + (self.floor - 1.0) * (self.duration - s) / w
-        return self.floor
+        return fault_health(self.table_row(), t)
 
     def bounds(self, horizon: float) -> tuple[float, float, float]:
         if horizon < self.time:

@@ -29,7 +29,23 @@ import numpy as np
 
 from ..errors import InputError
 from ..model.plant import Plant
-from ._fast import codegen
+from ._fast import codegen, contract
+from ._fast.contract import (
+    C_FIDX,
+    C_FTIME,
+    C_FVAL,
+    C_NFEV,
+    C_ROWS,
+    C_STATUS,
+    C_T,
+    L_NJE,
+    L_NSWITCH,
+    METRICS_SIZE,
+    ST_BOUND,
+    ST_NFEV,
+    ST_OK,
+    carry_counters,
+)
 from ._fast.modules import engine_module
 from ._fast.rosenbrock import check_dense_size, driver_entry
 from ._fast.system import (
@@ -39,23 +55,13 @@ from ._fast.system import (
     layout,
     sensitivity_overrides,
     system_tuple,
-    tableau,
+    tableau_record,
 )
 from .closed_loop import ClosedLoop
 from .reference import RawTrajectory, ReferenceOptions
 
-#: driver status code -> (status, cause) in the reference path's vocabulary
-STATUS_CODES: dict[int, tuple[str, str | None]] = {
-    0: ("ok", None),
-    1: ("diverged", None),
-    2: ("nonfinite", "the derivative became NaN or infinite"),
-    3: ("failed", "Required step size is less than spacing between numbers."),
-    4: ("failed", None),
-    5: ("nonfinite", None),
-    6: ("failed", "repeated error test failures (LSODA)"),
-    7: ("failed", "repeated corrector convergence failures (LSODA)"),
-    8: ("failed", "too much accuracy requested for the machine precision (LSODA)"),
-}
+#: driver status code -> (status, cause) in the reference path's vocabulary (the contract's)
+STATUS_CODES = contract.STATUS_CODES
 
 
 @dataclass(frozen=True)
@@ -107,9 +113,9 @@ def failure_dict(code: int, fidx: float, ftime: float, fval: float, opts: Refere
     status, cause = STATUS_CODES[code]
     if status == "ok":
         return None
-    if code in (1, 5):
+    if code in ST_BOUND:
         cause = f"|value| exceeded the divergence bound {opts.divergence_bound:g}"
-    if code == 4:
+    if code == ST_NFEV:
         cause = f"more than max_nfev = {opts.max_nfev} right-hand-side calls"
     idx = int(fidx) if fidx >= 0 else None
     value = float(fval) if idx is not None else None
@@ -136,7 +142,8 @@ def prepare(plant: Plant, gains: list, u_max: np.ndarray | None = None) -> Prepa
 
 
 def driver_args(opts: ReferenceOptions) -> tuple:
-    """``(rtol, atol, max_step, bound, max_nfev, tab)`` for the compiled driver."""
+    """``(rtol, atol, max_step, bound, max_nfev, tab)`` for the compiled driver (``tab``: the
+    method's tableau record, :data:`._fast.contract.TABLEAU_RECORDS`)."""
     require_method(opts.method)
     max_nfev = -1 if opts.max_nfev is None else int(opts.max_nfev)
     return (
@@ -145,7 +152,7 @@ def driver_args(opts: ReferenceOptions) -> tuple:
         float(opts.max_step),
         float(opts.divergence_bound),
         max_nfev,
-        tableau(opts.method),
+        tableau_record(opts.method),
     )
 
 
@@ -228,22 +235,20 @@ def new_record_for(mod, t_grid: np.ndarray, store: np.ndarray, out_idx: dict, N:
 
 
 def run_stats(opts: ReferenceOptions, C: np.ndarray, status: str, wall: float) -> dict:
-    """``result.stats`` of a compiled run from its carry ``C`` (counters in slots 2..4; LSODA
-    also reports its Jacobians and its switches between Adams and BDF)."""
-    from ._fast.multistep import CARRY_JACOBIANS, CARRY_SWITCHES, MULTISTEP_METHODS
+    """``result.stats`` of a compiled run from its carry ``C`` (the counters of the contract;
+    LSODA also reports its Jacobians and its switches between Adams and BDF)."""
+    from ._fast.multistep import MULTISTEP_METHODS
 
     extra = {}
-    if opts.method in MULTISTEP_METHODS and C.size > CARRY_SWITCHES:
-        extra = {"jacobians": int(C[CARRY_JACOBIANS]), "switches": int(C[CARRY_SWITCHES])}
+    if opts.method in MULTISTEP_METHODS and C.size > L_NSWITCH:
+        extra = {"jacobians": int(C[L_NJE]), "switches": int(C[L_NSWITCH])}
     return {
         "backend": "compiled",
         "method": opts.method,
         "rtol": opts.rtol,
         "atol": opts.atol,
         "max_step": opts.max_step,
-        "nfev": int(C[2]),
-        "steps": int(C[3]),
-        "rejected": int(C[4]),
+        **carry_counters(C),
         "status": status,
         "wall_s": wall,
         **extra,
@@ -298,15 +303,15 @@ def integrate_compiled(
     else:
         C, Y = _run_in_pieces(mod, prep, t_grid, rec, args, band, progress, opts.method, threads)
     wall = time.perf_counter() - start
-    code = int(C[6])
-    rows = int(C[11])
-    metrics = np.empty((N, 5))
-    mod.finish_metrics(rec, rows, code == 0, Y, prep.layout.sysint, ULTIMATE_WINDOW, metrics)
+    code = int(C[C_STATUS])
+    rows = int(C[C_ROWS])
+    metrics = np.empty((N, METRICS_SIZE))
+    mod.finish_metrics(rec, rows, code == ST_OK, Y, prep.layout.sysint, ULTIMATE_WINDOW, metrics)
     status = STATUS_CODES[code][0]
     stats = {**run_stats(opts, C, status, wall), "first_call_in_process": fresh}
     stats["threads"] = threads
-    failure = failure_dict(code, C[7], C[8], C[9], opts)
-    T, Xs, U, Yo, PHo = rec[0], rec[1], rec[2], rec[3], rec[4]
+    failure = failure_dict(code, C[C_FIDX], C[C_FTIME], C[C_FVAL], opts)
+    T, Xs, U, Yo, PHo = rec.T, rec.Xs, rec.U, rec.Yo, rec.PHo
     # one transpose per block (rows of the copy are contiguous columns), not a strided copy
     # per signal: 2 x 10^4 columns of a ring cost one pass over memory
     Xt = Xs[:rows].T.copy()
@@ -334,8 +339,8 @@ def _run_in_pieces(mod, prep: Prepared, t_grid, rec, args, band, progress, metho
         began = time.perf_counter()
         integrate_carry(prep.S, t_grid, rec, C, Y, F, t_stop, *args, band)
         spent = time.perf_counter() - began
-        progress(float(C[0]), t_end, int(C[2]))
-        if C[6] != 0 or C[0] >= t_end:
+        progress(float(C[C_T]), t_end, int(C[C_NFEV]))
+        if C[C_STATUS] != ST_OK or C[C_T] >= t_end:
             return C, Y
         # aim at ~0.1 s per piece; grow at most 4x at a time
         piece *= min(4.0, 0.1 / spent) if spent > 0 else 4.0

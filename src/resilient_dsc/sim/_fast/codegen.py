@@ -7,7 +7,8 @@ becomes ``_o1``, its other own states ``x_{i,m}`` are addressed *relative to the
 ``x_{i,j}`` (slot ``_r{m-j}``, so ``a*x_{i,j}`` has one shape for every j), its own input
 ``_u`` and the first states of other subsystems ``_f0, _f1, ...`` in order of first
 appearance. Expressions with the same canonical form share one *program* (for an
-accumulator machine, see :data:`OPCODES` and :class:`_Emitter`) and one group of members, each
+accumulator machine, see :data:`.contract.OPCODES` and :class:`_Emitter`) and one group of
+members, each
 with an output index, its subsystem, the plant-state indices of the states it reads and its
 places in the plant's *trig table* (an *index table*) and its numbers (a *parameter
 table*). The evaluator (``plant_eval_src.py``) is plant-independent source, compiled
@@ -28,6 +29,16 @@ import numpy as np
 
 from ...model.plant import Plant
 from ...scenarios.expr import Binary, Call, Expr, Num, Unary, Var, evaluate
+from .contract import (
+    META_COLUMNS,
+    META_DEPTH,
+    META_KIND,
+    META_KIND_COS,
+    META_KIND_PROGRAM,
+    META_KIND_SIN,
+    META_MEMBERS,
+    OPCODES,
+)
 
 _STATE = re.compile(r"^x(\d+)_(\d+)$")
 
@@ -71,29 +82,8 @@ SHAPE_OPCODES: dict[str, int] = {
 }
 _LITERAL_POWERS = {2.0: "sqr", 3.0: "cube", 4.0: "quart"}
 
-_LEAVES = ("P", "X", "R")  #: operand kinds of the fused operators: parameter, state, register
 _ARITH = ("+", "-", "*", "/")
 
-
-def _opcodes() -> dict[str, int]:
-    names = ["push_P", "push_X", "push_R", "push_t", "push_u", "store", "push_T"]
-    names += [f"acc{b}{k}" for k in _LEAVES for b in _ARITH]  # acc = acc op leaf
-    names += [f"{k}{b}acc" for k in _LEAVES for b in _ARITH]  # acc = leaf op acc
-    names += [f"stk{b}acc" for b in (*_ARITH, "pow", "atan2", "min", "max")]
-    names += ["sqr", "cube", "quart", "neg", "sin", "cos", "tan", "exp", "log", "sqrt"]
-    names += ["abs", "tanh", "sinh", "cosh", "atan", "sign"]
-    return {n: c for c, n in enumerate(names)}
-
-
-#: opcodes of an executable program (numbers used by ``plant_eval_src.py``): an accumulator
-#: machine. ``acc`` holds the value on top, ``push_*`` moves ``acc`` onto the member's stack
-#: and loads a leaf (a parameter ``P``, a state slot ``X`` of the member's index row, a
-#: register ``R`` holding a common sub-expression, ``t``, the own input ``u``); ``acc+P`` is
-#: ``acc = acc + parameter``, ``P-acc`` is ``acc = parameter - acc``, ``stk*acc`` pops the
-#: left operand; ``store`` copies ``acc`` into a register; ``push_T`` pushes the sine or cosine
-#: of a state from the plant's *trig table* (each ``sin x_k`` / ``cos x_k`` any program names is
-#: computed once per call, before the programs run); the functions and powers act on ``acc``.
-OPCODES: dict[str, int] = _opcodes()
 _FUNCS = {"log": "log", "ln": "log"}
 
 
@@ -429,7 +419,7 @@ def _with_trig_table(groups: dict) -> list[ShapeGroup]:
     """The trig table (its sines, then its cosines: rows ``place, state``), then the groups."""
     table = groups.pop(None, {})
     head = []
-    for kind, func in ((1, "sin"), (2, "cos")):
+    for kind, func in ((META_KIND_SIN, "sin"), (META_KIND_COS, "cos")):
         rows = [[place, k] for (f, k), place in table.items() if f == func]
         if rows:
             head.append(ShapeGroup((), 0, 0, 0, kind=kind, ints=rows, floats=[[]] * len(rows)))
@@ -458,29 +448,10 @@ def phi_groups(plant: Plant, fuse: bool = True) -> list[ShapeGroup]:
     return _with_trig_table(groups)
 
 
-#: columns of ``PlantTables.meta``: members, member-table offset and stride in ``it``,
-#: parameter offset and count in ``ft``, program offset and length (pairs) in ``it``, depth,
-#: kind (0 a program; 1, 2 the sines, cosines of the trig table: rows ``place, state``) and
-#: the number of state slots of a member row (``out, sub, states..., trig places...``; read by
-#: the Jacobian's pattern, :mod:`.sparsity`, not by the evaluator)
-META_COLUMNS = (
-    "members",
-    "io",
-    "stride",
-    "fo",
-    "n_params",
-    "po",
-    "n_ops",
-    "depth",
-    "kind",
-    "n_states",
-)
-
-
 @dataclass(frozen=True)
 class PlantTables:
     """Flat tables the evaluator reads: ``it`` ints (programs, then member tables), ``ft``
-    floats (parameters), ``meta`` (groups, 9): see :data:`META_COLUMNS`."""
+    floats (parameters), ``meta`` (groups, 10): see :data:`.contract.META_COLUMNS`."""
 
     it: np.ndarray
     ft: np.ndarray
@@ -506,9 +477,15 @@ class PlantTables:
         m = self.meta
         if not m.shape[0]:
             return 3
-        program = m[:, 8] == 0
-        table = int(m[~program, 0].sum())
-        return table + max(1, int((m[:, 0] * m[:, 7]).max())) + int(m[program, 0].sum()) + 2
+        members = m[:, META_MEMBERS]
+        program = m[:, META_KIND] == META_KIND_PROGRAM
+        table = int(members[~program].sum())
+        return (
+            table
+            + max(1, int((members * m[:, META_DEPTH]).max()))
+            + int(members[program].sum())
+            + 2
+        )
 
 
 def tables(groups: list[ShapeGroup]) -> PlantTables:
@@ -520,9 +497,20 @@ def tables(groups: list[ShapeGroup]) -> PlantTables:
     floats, meta = [], []
     for g, po in zip(groups, prog_at, strict=True):
         stride = len(g.ints[0])
-        depth = max(g.depth, 1) if g.kind == 0 else 0
-        meta.append((len(g.ints), len(ints), stride, len(floats), g.n_params, po))
-        meta[-1] += (len(g.program) // 2, depth, g.kind, len(g.slots) if g.kind == 0 else 0)
+        program = g.kind == META_KIND_PROGRAM
+        row = {
+            "members": len(g.ints),
+            "io": len(ints),
+            "stride": stride,
+            "fo": len(floats),
+            "n_params": g.n_params,
+            "po": po,
+            "n_ops": len(g.program) // 2,
+            "depth": max(g.depth, 1) if program else 0,
+            "kind": g.kind,
+            "n_states": len(g.slots) if program else 0,
+        }
+        meta.append(tuple(row[c] for c in META_COLUMNS))
         for row in g.ints:
             ints.extend(row)
         for row in g.floats:

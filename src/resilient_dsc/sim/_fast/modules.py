@@ -1,21 +1,25 @@
 """The compiled engine as one module on disk, keyed by the hash of its source (compile once).
 
-The module text is: a fixed header (imports; the law functions of
-:mod:`resilient_dsc.control.laws` compiled from their own code objects by :mod:`.jitlaws`, so
-the compiled driver runs the very same functions as the reference path), the plant evaluator
-of ``plant_eval_src.py`` (a plant is data: :mod:`.codegen` turns it into tables) and the
-integrators (``driver_src.py``, ``sampled_src.py``, ``rosenbrock_src.py``). None of it depends
-on a plant, so there is one module per version of the engine: its file name is
-``rdsc_<sha256[:20]>.py`` of that text plus the Numba version and the hash of ``laws.py`` and
-``jitlaws.py``, so a change of the law, an integrator or Numba gives a new module, while every
-plant of every later run imports the same one and Numba's ``cache=True`` loads its machine
-code from ``__pycache__`` beside it.
+The module text is: a key line, the constants of the engine's contract (:mod:`.contract`,
+emitted as assignments: ``C_STATUS = 6`` ...), then the sources of :data:`ENGINE_SOURCES` in
+that order: the head (imports; the law functions of :mod:`resilient_dsc.control.laws` compiled
+from their own code objects by :mod:`.jitlaws`, so the compiled driver runs the very same
+functions as the reference path), the plant evaluator (a plant is data: :mod:`.codegen` turns
+it into tables), the right-hand side, the recording, the carry, the step loop and the
+integrators. Each source opens with a *prelude*, ``if TYPE_CHECKING:`` imports of the names it
+uses of the contract and of the earlier sources (so ``ruff`` checks every name), which is
+dropped from the joined text. None of it depends on a plant, so there is one module per version
+of the engine: its file name is ``rdsc_<sha256[:20]>.py`` of that text, which holds the Numba
+version and the hash of ``laws.py``, ``jitlaws.py`` and ``health.py``, so a change of the law,
+an integrator or Numba gives a new module, while every plant of every later run imports the
+same one and Numba's ``cache=True`` loads its machine code from ``__pycache__`` beside it.
 
 Directory: ``$RESILIENT_DSC_CACHE/compiled`` or ``~/.cache/resilient-dsc/compiled``.
 """
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import importlib.util
 import os
@@ -28,49 +32,12 @@ from types import ModuleType
 import numba
 
 from ...control import laws
+from . import contract
 
 CACHE_ENV = "RESILIENT_DSC_CACHE"
 
-_HEADER = '''"""The compiled engine of resilient_dsc.sim._fast (made from its sources)."""
-# key: numba {numba}, laws.py + jitlaws.py {laws}
-import math
-import types
-
-import numba
-import numpy as np
-from numba import prange
-
-from resilient_dsc.sim._fast.jitlaws import dsc_init, dsc_rhs, domination_init, domination_rhs
-from resilient_dsc.sim._fast.system import System
-
-_jit = numba.njit(cache=True, error_model="numpy")
-_jit_parallel = numba.njit(cache=True, error_model="numpy", parallel=True)
-_inline = numba.njit(cache=True, error_model="numpy", inline="always")
-
-
-def _twin(fn, name, jit, **callees):
-    """``fn`` compiled again by ``jit`` under its own ``name`` (own cache entry), with the
-    jitted ``callees`` it names swapped for others: its parallel twin (with ``_jit_parallel``
-    the ``prange`` loops over subsystems it inlines run on every core), or a stepper of the
-    one step loop ``_drive``."""
-    py = getattr(fn, "py_func", fn)  # a jitted function or a plain one (the step loop)
-    env = dict(py.__globals__)
-    env.update(callees)
-    twin = types.FunctionType(py.__code__, env, name, py.__defaults__)
-    twin.__qualname__ = name
-    return jit(twin)
-
-
-@_inline
-def _sign(v):
-    return 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
-
-
-@_inline
-def _pow(a, b):
-    return math.pow(a, b)
-
-
+_KEY = '''"""The compiled engine of resilient_dsc.sim._fast (made from its sources)."""
+# key: numba {numba}, laws.py + jitlaws.py + health.py {laws}
 '''
 
 
@@ -85,25 +52,116 @@ def _digest(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-#: source files of the engine, in module order (each uses the names of those before it;
-#: a function is compiled when first called)
+#: source files of the engine, in module order: each names in its prelude what it uses of the
+#: sources before it (never of a later one; :func:`check_preludes`); a function is compiled
+#: when first called
 ENGINE_SOURCES = (
+    "head_src.py",  # imports, the jit decorators, the twin maker
     "plant_eval_src.py",  # psi_all / phi_all from the plant's tables
-    "driver_src.py",  # the closed-loop RHS, the explicit pairs, recording, checks, carry
+    "rhs_src.py",  # the closed-loop RHS and the outputs u_i, y_i, phi_i; X(0)
+    "record_src.py",  # the output record, its rows and the running metrics
+    "carry_src.py",  # the carry of a run split into calls
+    "loop_src.py",  # the one step loop ``_drive`` and the helpers every stepper shares
+    "rk_src.py",  # the explicit Runge-Kutta pairs as a stepper
+    "runs_src.py",  # whole runs, the batch kernel, the parallel twins
     "sampled_src.py",  # the sampled-data real loop
-    "rosenbrock_src.py",  # the stiff Rosenbrock-W integrator
-    "multistep_src.py",  # LSODA: Adams / BDF with automatic switching
+    "rosenbrock_src.py",  # the stiff Rosenbrock-W integrator (a stepper)
+    "multistep_src.py",  # LSODA: Adams / BDF with automatic switching (a stepper)
 )
+
+#: what a prelude may import besides the earlier sources: the contract's constants (emitted
+#: into the header) and the stepper protocol's names (bound by ``_twin``)
+_DECLARED = (".contract", ".stepper")
+
+
+def _prelude_span(tree: ast.Module) -> tuple[int, int] | None:
+    """Lines ``(first, last)`` (1-based) of the prelude: ``from typing import TYPE_CHECKING``
+    and the ``if TYPE_CHECKING:`` block of imports after it."""
+    first = last = None
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom) and node.module == "typing":
+            first = node.lineno
+        elif isinstance(node, ast.If) and ast.unparse(node.test) == "TYPE_CHECKING":
+            last = node.end_lineno
+            break
+    return None if first is None or last is None else (first, last)
+
+
+def _strip_prelude(text: str) -> str:
+    """``text`` without its prelude (the names exist in the joined module)."""
+    span = _prelude_span(ast.parse(text))
+    if span is None:
+        return text
+    lines = text.split("\n")
+    return "\n".join(lines[: span[0] - 1] + lines[span[1] :])
+
+
+def prelude_imports(text: str) -> dict[str, list[str]]:
+    """The prelude's imports of a source: module (``.rhs_src``) -> names."""
+    tree = ast.parse(text)
+    out: dict[str, list[str]] = {}
+    for node in tree.body:
+        if isinstance(node, ast.If) and ast.unparse(node.test) == "TYPE_CHECKING":
+            for imp in node.body:
+                if isinstance(imp, ast.ImportFrom):
+                    key = "." * imp.level + (imp.module or "")
+                    out.setdefault(key, []).extend(a.name for a in imp.names)
+    return out
+
+
+def _top_level_names(text: str) -> set[str]:
+    names: set[str] = set()
+    for node in ast.parse(text).body:
+        if isinstance(node, ast.FunctionDef | ast.ClassDef):
+            names.add(node.name)
+        elif isinstance(node, ast.Assign):
+            for target in node.targets:
+                for n in ast.walk(target):
+                    if isinstance(n, ast.Name):
+                        names.add(n.id)
+        elif isinstance(node, ast.Import | ast.ImportFrom):
+            names.update((a.asname or a.name).split(".")[0] for a in node.names)
+    return names
+
+
+def check_preludes() -> list[str]:
+    """Problems of the declared order (empty: none): a prelude importing from a later
+    source, from an undeclared module, or a name its source does not define."""
+    from . import contract, stepper
+
+    here = Path(__file__).parent
+    declared = {
+        ".contract": set(contract.engine_constants()),
+        ".stepper": {n for n in vars(stepper) if n.startswith("_stepper_")},
+    }
+    problems = []
+    for k, name in enumerate(ENGINE_SOURCES):
+        text = (here / name).read_text()
+        for module, names in prelude_imports(text).items():
+            source = module.lstrip(".") + ".py"
+            if module in _DECLARED:
+                defined = declared[module]
+            elif source in ENGINE_SOURCES[:k]:
+                defined = _top_level_names((here / source).read_text())
+            else:
+                problems.append(f"{name}: imports from {module}, not an earlier engine source")
+                continue
+            problems += [f"{name}: {module} defines no {n}" for n in names if n not in defined]
+    return problems
 
 
 @lru_cache(maxsize=1)
 def module_source() -> str:
-    """Text of the engine module (header, plant evaluator, integrators)."""
-    deps = Path(laws.__file__).read_text() + Path(__file__).with_name("jitlaws.py").read_text()
-    laws_hash = _digest(deps)[:16]
+    """Text of the engine module: the key, the contract's constants, then the sources of
+    :data:`ENGINE_SOURCES` in order, each without its prelude."""
     here = Path(__file__).parent
-    body = "\n\n".join((here / name).read_text() for name in ENGINE_SOURCES)
-    return _HEADER.format(numba=numba.__version__, laws=laws_hash) + body
+    deps = "".join(
+        p.read_text() for p in (Path(laws.__file__), here / "jitlaws.py", here / "health.py")
+    )
+    laws_hash = _digest(deps)[:16]
+    body = "\n\n".join(_strip_prelude((here / name).read_text()) for name in ENGINE_SOURCES)
+    key = _KEY.format(numba=numba.__version__, laws=laws_hash)
+    return key + contract.engine_header() + "\n" + body
 
 
 def engine_module() -> ModuleType:

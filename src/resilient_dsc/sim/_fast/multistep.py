@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .contract import L_NJE, L_NSWITCH, MultistepTableau
+
 #: methods of ``multistep_src`` (the compiled backend's Adams/BDF integrator)
 MULTISTEP_METHODS = ("LSODA",)
 
@@ -18,16 +20,17 @@ MULTISTEP_METHODS = ("LSODA",)
 _SM1 = np.array([0.5, 0.575, 0.55, 0.45, 0.35, 0.25, 0.2, 0.15, 0.1, 0.075, 0.05, 0.025])
 
 
-def multistep_tableau(method: str = "LSODA") -> tuple:
-    """``(sm1,)``: the constants the compiled LSODA reads (the rest is built in ``cfode``)."""
+def multistep_tableau(method: str = "LSODA") -> MultistepTableau:
+    """The record ``(sm1,)``: the constants the compiled LSODA reads (the rest is built in
+    ``cfode``)."""
     if method not in MULTISTEP_METHODS:
         raise ValueError(f"not a multistep method: {method!r}")
-    return (_SM1.copy(),)
+    return MultistepTableau(sm1=_SM1.copy())
 
 
-#: slots of the LSODA carry ``C`` that ``result.stats`` reports (``L_NJE``, ``L_NSWITCH`` of
-#: ``multistep_src``): Jacobians evaluated and switches between Adams and BDF
-CARRY_JACOBIANS, CARRY_SWITCHES = 37, 43
+#: slots of the LSODA carry ``C`` that ``result.stats`` reports (:mod:`.contract`): Jacobians
+#: evaluated and switches between Adams and BDF
+CARRY_JACOBIANS, CARRY_SWITCHES = L_NJE, L_NSWITCH
 
 #: driver entry point -> its LSODA counterpart in the generated module
 ENTRIES = {

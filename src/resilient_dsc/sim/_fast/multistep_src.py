@@ -1,10 +1,9 @@
-# ruff: noqa: F821
 """Multistep integrator of the compiled path: LSODA, Adams/BDF with switching (source text).
 
-Like ``rosenbrock_src.py`` this file is *never imported*: :mod:`.modules` appends its text to
-the generated module after the driver and the Rosenbrock method, so it uses their
-``_rhs_call``, ``_first_bad``, ``_lu_factor``/``_lu_solve``, the status codes ``ST_*`` and the
-carry slots ``C_*``. It is a *stepper* of the driver's one step loop ``_drive``
+This file is *never imported*: :mod:`.modules` joins its text into the engine module last,
+after the sources its prelude names (``_rhs_call``, ``_first_bad``, the Rosenbrock method's
+``_lu_factor``/``_lu_solve``; the contract's status codes ``ST_*`` and carry slots ``C_*``,
+``L_*``). It is a *stepper* (:mod:`.stepper`) of the one step loop ``_drive``
 (``lsoda_carry`` is ``_drive`` with the functions at the end), which samples the grid, keeps
 the counters and the carry and runs the budget and divergence checks for every integrator.
 
@@ -37,44 +36,59 @@ elco (12 x 13), tesco (12 x 3), el (13), cm1 (12), cm2 (5)]``, so a run split at
 (progress) takes exactly the steps of one call.
 """
 
-ST_ERRTEST, ST_CONVERGENCE, ST_TOO_ACCURATE = 6, 7, 8
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
+    from .carry_src import _carry_slots
+    from .contract import (
+        L_CONIT,
+        L_CRATE,
+        L_EL0,
+        L_H,
+        L_HMXI,
+        L_HOLD,
+        L_HU,
+        L_IALTH,
+        L_ICOUNT,
+        L_IPUP,
+        L_IRFLAG,
+        L_JSTART,
+        L_L,
+        L_LMAX,
+        L_MAXORD,
+        L_METH,
+        L_MITER,
+        L_MUSED,
+        L_NJE,
+        L_NQ,
+        L_NQU,
+        L_NSLP,
+        L_NST,
+        L_NSWITCH,
+        L_PDEST,
+        L_PDLAST,
+        L_PDNORM,
+        L_RC,
+        L_RMAX,
+        L_TN,
+        L_TREP,
+        L_TSW,
+        LSODA_CARRY_SIZE,
+        ST_CONVERGENCE,
+        ST_ERRTEST,
+        ST_NONFINITE,
+        ST_OK,
+        ST_SMALL_STEP,
+        ST_TOO_ACCURATE,
+    )
+    from .head_src import _inline, _jit, _jit_parallel, _twin, math, np
+    from .loop_src import _drive, _first_bad, _stepper
+    from .rhs_src import _rhs_call
+    from .rosenbrock_src import _lu_factor, _lu_solve
+    from .runs_src import run_batch, run_record
+
 UROUND = 2.220446049250313e-16
 MS_CCMAX, MS_MAXCOR, MS_MSBP, MS_MXNCF, MS_RATIO = 0.3, 3, 20, 10, 5.0
-(
-    L_CONIT,
-    L_CRATE,
-    L_HOLD,
-    L_RMAX,
-    L_EL0,
-    L_H,
-    L_HMXI,
-    L_HU,
-    L_RC,
-    L_TN,
-    L_TSW,
-    L_PDEST,
-    L_PDLAST,
-    L_PDNORM,
-    L_IALTH,
-    L_IPUP,
-    L_LMAX,
-    L_NSLP,
-    L_JSTART,
-    L_L,
-    L_METH,
-    L_MITER,
-    L_MAXORD,
-    L_NQ,
-    L_NST,
-    L_NJE,
-    L_NQU,
-    L_ICOUNT,
-    L_IRFLAG,
-    L_MUSED,
-    L_TREP,
-    L_NSWITCH,
-) = range(12, 44)
-LSODA_CARRY_SIZE = 44
 MS_COLS = 13
 
 
@@ -694,9 +708,10 @@ def _ms_stoda(C, yh, y, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1,
     return kflag, calls, rejected
 
 
-# LSODA as a stepper of the one step loop ``_drive`` (driver_src). ``tab = (sm1,)``: the Adams
-# stability bounds of orders 1..12 (:mod:`.multistep`); ``F`` holds the Nordsieck array and the
-# rest of LSODA's arrays (module docstring); the horizon is LSODA's ``tcrit`` (itask = 5).
+# LSODA as a stepper of the one step loop ``_drive`` (loop_src). ``tab``: a
+# :class:`~.contract.MultistepTableau`, the Adams stability bounds of orders 1..12
+# (:mod:`.multistep`); ``F`` holds the Nordsieck array and the rest of LSODA's arrays (module
+# docstring); the horizon is LSODA's ``tcrit`` (itask = 5).
 
 
 @_inline
@@ -776,7 +791,7 @@ def _lsoda_step(
 ):
     """One LSODA step (``lsoda`` blocks d, e and ``stoda``), never past the horizon."""
     yh, P, pivf, piv, ewt, savf, acor, elco, tesco, el, cm1, cm2, ys, bad = W
-    sm1 = tab[0]
+    sm1 = tab.sm1
     n = y.size
     tcrit = t_end
     status, fidx, ftime, fval = ST_OK, -1, math.nan, math.nan

@@ -1,13 +1,13 @@
-# ruff: noqa: F821
 """The plant's psi_{i,j} and phi_i(t) of (1), evaluated from their programs (source text).
 
-Like ``driver_src.py`` this file is *never imported*: :mod:`.modules` puts its text into the
-one engine module, before the driver, which calls ``psi_all`` and ``phi_all``. Nothing here
+This file is *never imported*: :mod:`.modules` puts its text into the one engine module
+(:data:`.modules.ENGINE_SOURCES`), before the right-hand side, which calls ``psi_all`` and
+``phi_all``. Nothing here
 depends on a plant: a plant is its tables (:class:`~.codegen.PlantTables`), so a new plant, a
 new expression shape or a changed number compiles nothing.
 
-A program is a flat run of ``(opcode, argument)`` pairs (numbers in
-:data:`.codegen.OPCODES`) for an *accumulator machine*: ``acc`` holds the value on top, loads
+A program is a flat run of ``(opcode, argument)`` pairs (:data:`.contract.OPCODES`, read
+here as ``OP_*``) for an *accumulator machine*: ``acc`` holds the value on top, loads
 push ``acc`` onto the member's stack, an operator whose operand is a leaf (a parameter, a
 state, a register) reads it directly, and a repeated sub-expression is computed once and
 read back from a register (:class:`.codegen._Emitter`: every operation of the expression is
@@ -23,6 +23,84 @@ The dispatch is one flat ``if`` chain over every opcode, inlined where ``psi_all
 RHS); ``phi_all`` is a real call, compiled once.
 """
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
+    from .contract import (
+        META_DEPTH,
+        META_FO,
+        META_IO,
+        META_KIND,
+        META_KIND_COS,
+        META_KIND_PROGRAM,
+        META_KIND_SIN,
+        META_MEMBERS,
+        META_NOPS,
+        META_NPARAMS,
+        META_PO,
+        META_STRIDE,
+        OP_ABS,
+        OP_ACC_ADD_P,
+        OP_ACC_ADD_R,
+        OP_ACC_ADD_X,
+        OP_ACC_DIV_P,
+        OP_ACC_DIV_R,
+        OP_ACC_DIV_X,
+        OP_ACC_MUL_P,
+        OP_ACC_MUL_R,
+        OP_ACC_MUL_X,
+        OP_ACC_SUB_P,
+        OP_ACC_SUB_R,
+        OP_ACC_SUB_X,
+        OP_ATAN,
+        OP_COS,
+        OP_COSH,
+        OP_CUBE,
+        OP_EXP,
+        OP_LOG,
+        OP_NEG,
+        OP_P_ADD_ACC,
+        OP_P_DIV_ACC,
+        OP_P_MUL_ACC,
+        OP_P_SUB_ACC,
+        OP_PUSH_INPUT,
+        OP_PUSH_P,
+        OP_PUSH_R,
+        OP_PUSH_TIME,
+        OP_PUSH_TRIG,
+        OP_PUSH_X,
+        OP_QUART,
+        OP_R_ADD_ACC,
+        OP_R_DIV_ACC,
+        OP_R_MUL_ACC,
+        OP_R_SUB_ACC,
+        OP_SIN,
+        OP_SINH,
+        OP_SQR,
+        OP_SQRT,
+        OP_STK_ADD_ACC,
+        OP_STK_ATAN2_ACC,
+        OP_STK_DIV_ACC,
+        OP_STK_MAX_ACC,
+        OP_STK_MIN_ACC,
+        OP_STK_MUL_ACC,
+        OP_STK_POW_ACC,
+        OP_STK_SUB_ACC,
+        OP_STORE,
+        OP_TAN,
+        OP_TANH,
+        OP_X_ADD_ACC,
+        OP_X_DIV_ACC,
+        OP_X_MUL_ACC,
+        OP_X_SUB_ACC,
+        ROW_OUT,
+        ROW_STATES,
+        ROW_SUB,
+        TRIG_PLACE,
+        TRIG_STATE,
+    )
+    from .head_src import _inline, _jit, _pow, _sign, math, np, prange
+
 
 @_inline
 def _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, sb):
@@ -30,7 +108,7 @@ def _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, sb):
     parameters at ``q``, on the slice starting at ``stk[sb]``."""
     sp = sb
     acc = 0.0
-    kx = k + 2  # the member's state slots
+    kx = k + ROW_STATES  # the member's state slots
     end = po + 2 * n_ops
     c = po
     while c < end:
@@ -38,133 +116,133 @@ def _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, sb):
         a = it[c + 1]
         c += 2
         # one flat dispatch; the operators of the shipped examples and the ring first
-        if op == 21:  # P*acc
+        if op == OP_P_MUL_ACC:
             acc = ft[q + a] * acc
-        elif op == 33:  # stk*acc
+        elif op == OP_STK_MUL_ACC:
             sp -= 1
             acc = stk[sp] * acc
-        elif op == 31:  # stk+acc
+        elif op == OP_STK_ADD_ACC:
             sp -= 1
             acc = stk[sp] + acc
-        elif op == 0:  # push_P
+        elif op == OP_PUSH_P:
             stk[sp] = acc
             sp += 1
             acc = ft[q + a]
-        elif op == 6:  # push_T
+        elif op == OP_PUSH_TRIG:
             stk[sp] = acc
             sp += 1
             acc = stk[it[kx + a]]
-        elif op == 1:  # push_X
+        elif op == OP_PUSH_X:
             stk[sp] = acc
             sp += 1
             acc = x[it[kx + a]]
-        elif op == 13:  # acc*X
+        elif op == OP_ACC_MUL_X:
             acc = acc * x[it[kx + a]]
-        elif op == 3:  # push_t
+        elif op == OP_PUSH_TIME:
             stk[sp] = acc
             sp += 1
             acc = t
-        elif op == 19:  # P+acc
+        elif op == OP_P_ADD_ACC:
             acc = ft[q + a] + acc
-        elif op == 9:  # acc*P
+        elif op == OP_ACC_MUL_P:
             acc = acc * ft[q + a]
-        elif op == 7:  # acc+P
+        elif op == OP_ACC_ADD_P:
             acc = acc + ft[q + a]
-        elif op == 5:  # store
+        elif op == OP_STORE:
             stk[sb + a] = acc
-        elif op == 29:  # R*acc
+        elif op == OP_R_MUL_ACC:
             acc = stk[sb + a] * acc
-        elif op == 32:  # stk-acc
+        elif op == OP_STK_SUB_ACC:
             sp -= 1
             acc = stk[sp] - acc
-        elif op == 16:  # acc-R
+        elif op == OP_ACC_SUB_R:
             acc = acc - stk[sb + a]
-        elif op == 43:  # sin
+        elif op == OP_SIN:
             acc = math.sin(acc)
-        elif op == 44:  # cos
+        elif op == OP_COS:
             acc = math.cos(acc)
-        elif op == 39:  # sqr
+        elif op == OP_SQR:
             acc = acc * acc
-        elif op == 25:  # X*acc
+        elif op == OP_X_MUL_ACC:
             acc = x[it[kx + a]] * acc
-        elif op == 2:  # push_R
+        elif op == OP_PUSH_R:
             stk[sp] = acc
             sp += 1
             acc = stk[sb + a]
-        elif op == 4:  # push_u
+        elif op == OP_PUSH_INPUT:
             stk[sp] = acc
             sp += 1
-            acc = u[it[k + 1]]
-        elif op == 8:  # acc-P
+            acc = u[it[k + ROW_SUB]]
+        elif op == OP_ACC_SUB_P:
             acc = acc - ft[q + a]
-        elif op == 10:  # acc/P
+        elif op == OP_ACC_DIV_P:
             acc = acc / ft[q + a]
-        elif op == 11:  # acc+X
+        elif op == OP_ACC_ADD_X:
             acc = acc + x[it[kx + a]]
-        elif op == 12:  # acc-X
+        elif op == OP_ACC_SUB_X:
             acc = acc - x[it[kx + a]]
-        elif op == 14:  # acc/X
+        elif op == OP_ACC_DIV_X:
             acc = acc / x[it[kx + a]]
-        elif op == 15:  # acc+R
+        elif op == OP_ACC_ADD_R:
             acc = acc + stk[sb + a]
-        elif op == 17:  # acc*R
+        elif op == OP_ACC_MUL_R:
             acc = acc * stk[sb + a]
-        elif op == 18:  # acc/R
+        elif op == OP_ACC_DIV_R:
             acc = acc / stk[sb + a]
-        elif op == 20:  # P-acc
+        elif op == OP_P_SUB_ACC:
             acc = ft[q + a] - acc
-        elif op == 22:  # P/acc
+        elif op == OP_P_DIV_ACC:
             acc = ft[q + a] / acc
-        elif op == 23:  # X+acc
+        elif op == OP_X_ADD_ACC:
             acc = x[it[kx + a]] + acc
-        elif op == 24:  # X-acc
+        elif op == OP_X_SUB_ACC:
             acc = x[it[kx + a]] - acc
-        elif op == 26:  # X/acc
+        elif op == OP_X_DIV_ACC:
             acc = x[it[kx + a]] / acc
-        elif op == 27:  # R+acc
+        elif op == OP_R_ADD_ACC:
             acc = stk[sb + a] + acc
-        elif op == 28:  # R-acc
+        elif op == OP_R_SUB_ACC:
             acc = stk[sb + a] - acc
-        elif op == 30:  # R/acc
+        elif op == OP_R_DIV_ACC:
             acc = stk[sb + a] / acc
-        elif op == 34:  # stk/acc
+        elif op == OP_STK_DIV_ACC:
             sp -= 1
             acc = stk[sp] / acc
-        elif op == 35:  # stkpowacc
+        elif op == OP_STK_POW_ACC:
             sp -= 1
             acc = _pow(stk[sp], acc)
-        elif op == 36:  # stkatan2acc
+        elif op == OP_STK_ATAN2_ACC:
             sp -= 1
             acc = math.atan2(stk[sp], acc)
-        elif op == 37:  # stkminacc
+        elif op == OP_STK_MIN_ACC:
             sp -= 1
             acc = min(stk[sp], acc)
-        elif op == 38:  # stkmaxacc
+        elif op == OP_STK_MAX_ACC:
             sp -= 1
             acc = max(stk[sp], acc)
-        elif op == 40:  # cube
+        elif op == OP_CUBE:
             acc = acc * acc * acc
-        elif op == 41:  # quart
+        elif op == OP_QUART:
             acc = (acc * acc) * (acc * acc)
-        elif op == 42:  # neg
+        elif op == OP_NEG:
             acc = -acc
-        elif op == 45:  # tan
+        elif op == OP_TAN:
             acc = math.tan(acc)
-        elif op == 46:  # exp
+        elif op == OP_EXP:
             acc = math.exp(acc)
-        elif op == 47:  # log
+        elif op == OP_LOG:
             acc = math.log(acc)
-        elif op == 48:  # sqrt
+        elif op == OP_SQRT:
             acc = math.sqrt(acc)
-        elif op == 49:  # abs
+        elif op == OP_ABS:
             acc = abs(acc)
-        elif op == 50:  # tanh
+        elif op == OP_TANH:
             acc = math.tanh(acc)
-        elif op == 51:  # sinh
+        elif op == OP_SINH:
             acc = math.sinh(acc)
-        elif op == 52:  # cosh
+        elif op == OP_COSH:
             acc = math.cosh(acc)
-        elif op == 53:  # atan
+        elif op == OP_ATAN:
             acc = math.atan(acc)
         else:  # sign
             acc = _sign(acc)
@@ -178,15 +256,16 @@ def _trig_table(x, it, meta, stk):
     of the table, where the members' slices start."""
     base = 0
     for s in range(meta.shape[0]):
-        M, io, stride, kind = meta[s, 0], meta[s, 1], meta[s, 2], meta[s, 8]
-        if kind == 1:
+        M, io, stride = meta[s, META_MEMBERS], meta[s, META_IO], meta[s, META_STRIDE]
+        kind = meta[s, META_KIND]
+        if kind == META_KIND_SIN:
             for r in prange(M):
                 k = io + r * stride
-                stk[it[k]] = math.sin(x[it[k + 1]])
-        elif kind == 2:
+                stk[it[k + TRIG_PLACE]] = math.sin(x[it[k + TRIG_STATE]])
+        elif kind == META_KIND_COS:
             for r in prange(M):
                 k = io + r * stride
-                stk[it[k]] = math.cos(x[it[k + 1]])
+                stk[it[k + TRIG_PLACE]] = math.cos(x[it[k + TRIG_STATE]])
         else:
             break  # the table comes first
         base += M
@@ -200,19 +279,22 @@ def psi_all(t, x, u, out, it, ft, meta, stk):
     (``PlantTables.stack_size``)."""
     base = _trig_table(x, it, meta, stk)
     for s in range(meta.shape[0]):
-        if meta[s, 8] != 0:
+        if meta[s, META_KIND] != META_KIND_PROGRAM:
             continue
-        M, io, stride, fo, npar = meta[s, 0], meta[s, 1], meta[s, 2], meta[s, 3], meta[s, 4]
-        po, n_ops, depth = meta[s, 5], meta[s, 6], meta[s, 7]
-        const = n_ops == 1 and it[po] == 0  # one parameter (psi_{i,1} = 0 ...): no program
+        M, io, stride = meta[s, META_MEMBERS], meta[s, META_IO], meta[s, META_STRIDE]
+        fo, npar, po = meta[s, META_FO], meta[s, META_NPARAMS], meta[s, META_PO]
+        n_ops, depth = meta[s, META_NOPS], meta[s, META_DEPTH]
+        const = n_ops == 1 and it[po] == OP_PUSH_P  # one parameter (psi_{i,1} = 0 ...): no program
         a = it[po + 1]
         for r in prange(M):  # parallel in the *_par twins
             k = io + r * stride
             q = fo + r * npar
             if const:
-                out[it[k]] = ft[q + a]
+                out[it[k + ROW_OUT]] = ft[q + a]
             else:
-                out[it[k]] = _run_program(t, x, u, it, ft, po, n_ops, k, q, stk, base + r * depth)
+                out[it[k + ROW_OUT]] = _run_program(
+                    t, x, u, it, ft, po, n_ops, k, q, stk, base + r * depth
+                )
 
 
 @_jit
@@ -223,12 +305,15 @@ def phi_all(t, phi, it, ft, meta, stk):
     machine inlined at each of the driver's phi sites (the RHS, the outputs, the initial
     state, the sampled loop) cost more compile time than the call costs at run time."""
     for s in range(meta.shape[0]):
-        M, io, stride, fo, npar = meta[s, 0], meta[s, 1], meta[s, 2], meta[s, 3], meta[s, 4]
-        po, n_ops, depth = meta[s, 5], meta[s, 6], meta[s, 7]
+        M, io, stride = meta[s, META_MEMBERS], meta[s, META_IO], meta[s, META_STRIDE]
+        fo, npar, po = meta[s, META_FO], meta[s, META_NPARAMS], meta[s, META_PO]
+        n_ops, depth = meta[s, META_NOPS], meta[s, META_DEPTH]
         for r in prange(M):
             k = io + r * stride
             q = fo + r * npar
-            phi[it[k]] = _run_program(t, phi, phi, it, ft, po, n_ops, k, q, stk, r * depth)
+            phi[it[k + ROW_OUT]] = _run_program(
+                t, phi, phi, it, ft, po, n_ops, k, q, stk, r * depth
+            )
 
 
 @_jit
@@ -236,6 +321,15 @@ def _psi_call(t, x, u, out, it, ft, meta):
     """:func:`psi_all` behind a real call (tests of the evaluator)."""
     table = 0
     for s in range(meta.shape[0]):
-        if meta[s, 8] != 0:
-            table += meta[s, 0]
-    psi_all(t, x, u, out, it, ft, meta, np.empty(table + max(1, (meta[:, 0] * meta[:, 7]).max())))
+        if meta[s, META_KIND] != META_KIND_PROGRAM:
+            table += meta[s, META_MEMBERS]
+    psi_all(
+        t,
+        x,
+        u,
+        out,
+        it,
+        ft,
+        meta,
+        np.empty(table + max(1, (meta[:, META_MEMBERS] * meta[:, META_DEPTH]).max())),
+    )

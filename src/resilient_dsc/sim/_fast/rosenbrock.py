@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...errors import InputError
+from .contract import RosenbrockTableau
 from .multistep import ENTRIES as MULTISTEP_ENTRIES
 from .multistep import MULTISTEP_METHODS
 
@@ -44,8 +45,8 @@ _B = np.array([0.24212380706095346, -1.2232505839045147, 1.5452602553351020, _GA
 _BHAT = np.array([0.37810903145819369, -0.096042292212423178, 0.5, 0.2179332607542295])
 
 
-def rosenbrock_tableau(method: str = "ROS34PW2", jac_age: int = JACOBIAN_AGE) -> tuple:
-    """``(A, CM, m, me, a, g, gamma, error_order, jac_age)`` of the transformed form.
+def rosenbrock_tableau(method: str = "ROS34PW2", jac_age: int = JACOBIAN_AGE) -> RosenbrockTableau:
+    """The record ``(A, CM, m, me, a, g, gamma, error_order, jac_age)`` of the transformed form.
 
     With ``Gamma`` the lower-triangular gamma matrix: ``A = alpha Gamma^-1``,
     ``CM = diag(1/gamma) - Gamma^-1``, ``m = b Gamma^-1``, ``me = (b - bhat) Gamma^-1``,
@@ -54,16 +55,16 @@ def rosenbrock_tableau(method: str = "ROS34PW2", jac_age: int = JACOBIAN_AGE) ->
     if method not in ROSENBROCK_METHODS:
         raise ValueError(f"not a Rosenbrock method: {method!r}")
     gi = np.linalg.inv(_GAMMA_M)
-    return (
-        np.ascontiguousarray(_ALPHA @ gi),
-        np.ascontiguousarray(np.diag(np.diag(gi)) - gi),
-        _B @ gi,
-        (_B - _BHAT) @ gi,
-        _ALPHA.sum(axis=1),
-        _GAMMA_M.sum(axis=1),
-        float(_GAMMA),
-        2.0,
-        int(jac_age),
+    return RosenbrockTableau(
+        A=np.ascontiguousarray(_ALPHA @ gi),
+        CM=np.ascontiguousarray(np.diag(np.diag(gi)) - gi),
+        m=_B @ gi,
+        me=(_B - _BHAT) @ gi,
+        a=_ALPHA.sum(axis=1),
+        g=_GAMMA_M.sum(axis=1),
+        gamma=float(_GAMMA),
+        error_order=2.0,
+        jac_age=int(jac_age),
     )
 
 
@@ -85,7 +86,7 @@ def check_dense_size(method: str, n_states: int) -> None:
         )
 
 
-#: entry points with a parallel twin (explicit pairs; see the end of ``driver_src``)
+#: entry points with a parallel twin (explicit pairs; see the end of ``runs_src``)
 _PARALLEL = ("run_record", "integrate_carry")
 
 

@@ -1,10 +1,9 @@
-# ruff: noqa: F821
 """Stiff integrator of the compiled path: the Rosenbrock-W method ROS34PW2 (source text).
 
-Like ``driver_src.py`` this file is *never imported*: :mod:`.modules` appends its text to the
-generated module after the driver, so it uses the driver's ``_rhs``/``_rhs_call``,
-``_first_bad``, ``_first_step``, the status codes ``ST_*`` and the carry slots ``C_*``. It is a
-*stepper* of the driver's one step loop ``_drive`` (``rosenbrock_carry`` is ``_drive`` with
+This file is *never imported*: :mod:`.modules` joins its text into the engine module after
+the sources its prelude names (the right-hand side, the step loop's helpers, the carry, whole
+runs; the contract's status codes ``ST_*`` and carry slots ``C_*``). It is a *stepper*
+(:mod:`.stepper`) of the one step loop ``_drive`` (``rosenbrock_carry`` is ``_drive`` with
 the functions below), which samples the grid, keeps the counters and the carry and runs the
 budget and divergence checks for every integrator.
 
@@ -34,11 +33,27 @@ step rejected) and ``F = [f (n), W (n * n, row-major), df/dt (n)]``, so a run sp
 times (progress) takes exactly the steps of one call.
 """
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
+    from .carry_src import _carry_slots
+    from .contract import (
+        C_JAGE,
+        C_LASTREJ,
+        ROS_CARRY_SIZE,
+        ST_NFEV,
+        ST_NONFINITE,
+        ST_OK,
+        ST_SMALL_STEP,
+    )
+    from .head_src import _inline, _jit, _jit_parallel, _twin, math, np
+    from .loop_src import _clip_step, _drive, _first_bad, _first_step, _stepper
+    from .rhs_src import _rhs, _rhs_call
+    from .runs_src import run_batch, run_record
+
 ROS_SAFETY = 0.9
 ROS_MIN_FACTOR = 0.2
 ROS_MAX_FACTOR = 6.0
-C_JAGE, C_LASTREJ = 12, 13
-ROS_CARRY_SIZE = 14
 
 
 @_jit
@@ -145,14 +160,14 @@ def _lu_solve(M, piv, b):
         b[i] = acc / M[i, i]
 
 
-# ROS34PW2 as a stepper of the one step loop ``_drive`` (driver_src). ``tab = (A, CM, m, me,
-# a, g, gamma, error_order, jac_age)`` (:mod:`.rosenbrock`); ``F = [f (n), W (n n), df/dt (n)]``.
+# ROS34PW2 as a stepper of the one step loop ``_drive`` (loop_src). ``tab``: a
+# :class:`~.contract.RosenbrockTableau` (:mod:`.rosenbrock`); ``F = [f (n), W (n n), df/dt (n)]``.
 
 
 @_inline
 def _ros_work(S, n, F, tab):
     """``f``, ``W``, ``df/dt`` (views of the carry), the LU and stage arrays."""
-    ns = tab[2].size
+    ns = tab.m.size
     f = F[:n]
     Wj = F[n : n + n * n].reshape((n, n))
     ft = F[n + n * n :]
@@ -168,7 +183,7 @@ def _ros_work(S, n, F, tab):
 def _ros_start(t, t_end, y, ytmp, C, F, W, S, u, phi, rtol, atol, max_step, tab):
     """f(t0, y0) and SciPy's initial step (as the explicit pairs)."""
     f, Wj, ft, M, piv, U, K, fnew = W
-    return _first_step(t, t_end, y, f, K, ytmp, S, u, phi, rtol, atol, max_step, tab[7])
+    return _first_step(t, t_end, y, f, K, ytmp, S, u, phi, rtol, atol, max_step, tab.error_order)
 
 
 @_inline
@@ -177,7 +192,14 @@ def _ros_step(
 ):
     """One accepted ROS34PW2 step; W (re)built when due (``C[C_JAGE] < 0``) and after a
     rejected step; a non-finite stage is a rejected step until the step can shrink no more."""
-    A, CM, mw, me, ai, gi, gamma, err_order, jac_age = tab
+    A = tab.A
+    CM = tab.CM
+    mw = tab.m
+    me = tab.me
+    ai = tab.a
+    gi = tab.g
+    gamma = tab.gamma
+    err_order = tab.error_order
     f, Wj, ft, M, piv, U, K, fnew = W
     ns = mw.size
     n = y.size
@@ -315,7 +337,7 @@ def _ros_accepted(y, C, F, W, tab):
     for q in range(y.size):
         f[q] = fnew[q]
     age = C[C_JAGE] + 1.0
-    C[C_JAGE] = -1.0 if age >= tab[8] else age  # rebuilt at the start of the next step
+    C[C_JAGE] = -1.0 if age >= tab.jac_age else age  # rebuilt at the start of the next step
 
 
 @_inline

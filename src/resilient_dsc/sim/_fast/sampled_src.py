@@ -1,10 +1,8 @@
-# ruff: noqa: F821
 """Sampled-data real loop on the compiled driver (source text, not a module).
 
-Appended by :mod:`.modules` after ``driver_src.py``, whose names it uses (``_phi``,
-``_rhs_call``, ``integrate_carry``, ``new_record``, ``new_carry``, the carry slots ``C_*``, the
-status codes ``ST_*``) together with the law functions ``dsc_rhs``/``dsc_init``/
-``domination_rhs``/``domination_init``. Same loop as
+Joined by :mod:`.modules` after the sources its prelude names (``_phi``, ``_rhs_call``,
+``integrate_carry``, ``new_record``, ``new_carry``; the contract's carry slots ``C_*`` and
+status codes ``ST_*``). Same loop as
 :func:`resilient_dsc.realloop.loop.integrate_sampled` (the reference), sample by sample:
 
 1. at ``t_k`` each controller reads ``y_meas = Q(h_i(t_k) phi0_i(t_k) x_{i,1}(t_k) + n_{i,k})``
@@ -13,56 +11,43 @@ status codes ``ST_*``) together with the law functions ``dsc_rhs``/``dsc_init``/
 2. ``u_k`` = the law at the current state, then one classical RK4 step of the controller ODE
    over ``Ts`` with ``y`` held (same operation order as ``realloop.sampled.rk4_step``);
 3. the plant is integrated over the hold interval by the ordinary compiled integrator
-   ``integrate_carry`` in hold mode (``S.hold``: ``HOLD[0] = 1``, ``u_i = HOLD[1 + i]``, controller
-   states frozen; ``S.u_max`` saturates), the step size carried from interval to interval as the
-   reference passes ``first_step``.
+   ``integrate_carry`` in hold mode (``S.hold``: ``hold[HOLD_ON] = 1``, ``u_i = hold[HOLD_U +
+   i]``, controller states frozen; ``S.u_max`` saturates), the step size carried from interval
+   to interval as the reference passes ``first_step``.
 
-Fault table ``FH`` (N, 6), one row per subsystem ``[kind, time, p1, p2, p3, p4]``: kind 0
-none; 1 step ``[value, width]``; 2 ramp ``[rate, floor (NaN: none)]``; 3 dropout
-``[period, duration, floor, width]`` (the formulas of ``realloop.faults``).
+Fault table ``FH`` (N, 6), one row per subsystem ``[kind, time, p1, p2, p3, p4]`` (columns
+``FH_*`` and kinds ``FAULT_*`` of the contract); its health factor is ``fault_health`` of
+:mod:`.health`, the very function the reference loop's faults call.
 """
 
-FAULT_NONE, FAULT_STEP, FAULT_RAMP, FAULT_DROPOUT = 0.0, 1.0, 2.0, 3.0
+from typing import TYPE_CHECKING
 
-
-@_inline
-def _health(FH, i, t):
-    """Health factor h_i(t) of the fault table row ``i`` (realloop.faults)."""
-    kind = FH[i, 0]
-    if kind == FAULT_NONE:
-        return 1.0
-    t0 = FH[i, 1]
-    if kind == FAULT_STEP:
-        value = FH[i, 2]
-        w = FH[i, 3]
-        if t < t0:
-            return 1.0
-        if w > 0 and t < t0 + w:
-            return 1.0 + (value - 1.0) * (t - t0) / w
-        return value
-    if kind == FAULT_RAMP:
-        if t <= t0:
-            return 1.0
-        h = 1.0 - FH[i, 2] * (t - t0)
-        floor = FH[i, 3]
-        if math.isnan(floor):
-            return h
-        return max(floor, h)
-    if t < t0:  # dropout
-        return 1.0
-    period = FH[i, 2]
-    d = FH[i, 3]
-    floor = FH[i, 4]
-    w = FH[i, 5]
-    s = np.fmod(t - t0, period)
-    if s >= d:
-        return 1.0
-    if w > 0:
-        if s < w:
-            return 1.0 + (floor - 1.0) * s / w
-        if s > d - w:
-            return 1.0 + (floor - 1.0) * (d - s) / w
-    return floor
+if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
+    from .carry_src import new_carry
+    from .contract import (
+        C_FIDX,
+        C_FILLED,
+        C_FTIME,
+        C_FVAL,
+        C_NFEV,
+        C_ROWS,
+        C_STARTED,
+        C_STATUS,
+        C_T,
+        HOLD_ON,
+        HOLD_U,
+        LY_CEND,
+        LY_CSTART,
+        LY_PLANT,
+        ST_DIVERGED,
+        ST_NONFINITE,
+        ST_NONFINITE_STATE,
+        ST_OK,
+    )
+    from .head_src import SampledRows, _inline, _jit, fault_health, math, np
+    from .record_src import new_record
+    from .rhs_src import _law_init_of, _law_of, _phi, _rhs_call
+    from .rk_src import integrate_carry
 
 
 @_jit
@@ -71,7 +56,7 @@ def faulted_phi(t, S, FH, phi):
     fault's health factor)."""
     _phi(t, S, phi)
     for i in range(phi.size):
-        phi[i] *= _health(FH, i, t)
+        phi[i] *= fault_health(FH[i], t)
 
 
 @_inline
@@ -124,18 +109,17 @@ def _rk4_period(S, i, y, s, out, Ts, k1, k2, k3, k4, tmp):
 @_jit
 def _sampled_row(r, t_row, t_phi, Y, S, FH, rows, ucmd, uapp, ymeas, phi, nx):
     """Output row ``r``: time, full state, held u (applied and commanded), ymeas, phi, y."""
-    T, X, U, UC, YM, PH, YO = rows
-    T[r] = t_row
+    rows.T[r] = t_row
     for q in range(Y.size):
-        X[r, q] = Y[q]
+        rows.X[r, q] = Y[q]
     faulted_phi(t_phi, S, FH, phi)
     si = S.layout
     for i in range(phi.size):
-        U[r, i] = uapp[i]
-        UC[r, i] = ucmd[i]
-        YM[r, i] = ymeas[i]
-        PH[r, i] = phi[i]
-        YO[r, i] = phi[i] * Y[si[i, 1]]
+        rows.U[r, i] = uapp[i]
+        rows.UCMD[r, i] = ucmd[i]
+        rows.YMEAS[r, i] = ymeas[i]
+        rows.PHI[r, i] = phi[i]
+        rows.Y[r, i] = phi[i] * Y[si[i, LY_PLANT]]
 
 
 @_jit
@@ -148,19 +132,19 @@ def sampled_run(
     ``kidx[g]``: the hold interval of grid point ``g`` (as the reference assigns it);
     ``noise`` (K, N); ``quantum`` (N,), 0 for exact; ``FH`` the fault table. ``S.hold`` must be
     a HOLD array of this run (it is overwritten). Returns ``(rows, C, Y, bad_input)`` with
-    ``rows = (T, X, U, UCMD, YMEAS, PHI, Y)`` filled up to ``C[C_ROWS]``, the integrator's
+    ``rows`` a :class:`~.contract.SampledRows` filled up to ``C[C_ROWS]``, the integrator's
     carry ``C`` (counters, status, failure) and ``bad_input`` the subsystem whose ``u`` became
     non-finite (-1: none).
     """
     si = S.layout
     N = si.shape[0]
-    nx = si[0, 2]
-    n = si[N - 1, 3]
+    nx = si[0, LY_CSTART]
+    n = si[N - 1, LY_CEND]
     hold = S.hold
     umax = S.u_max
     K = tb.size - 1
     G = t_grid.size
-    rows = (
+    rows = SampledRows(
         np.empty(G + 1),
         np.empty((G + 1, n)),
         np.empty((G + 1, N)),
@@ -181,7 +165,7 @@ def sampled_run(
     u = np.zeros(N)
     mmax = 0
     for i in range(N):
-        mmax = max(mmax, si[i, 3] - si[i, 2])
+        mmax = max(mmax, si[i, LY_CEND] - si[i, LY_CSTART])
     k1 = np.empty(mmax)
     k2 = np.empty(mmax)
     k3 = np.empty(mmax)
@@ -198,7 +182,7 @@ def sampled_run(
     none = np.empty(0, dtype=np.int64)
     rec = new_record(cap, n, store, none, none, none, N, 0)
     tloc = np.empty(cap)
-    hold[0] = 1.0
+    hold[HOLD_ON] = 1.0
     filled = 0
     bad_input = -1
     for k in range(K):
@@ -209,9 +193,9 @@ def sampled_run(
                 Y[q] = cnext[q]
         faulted_phi(tk, S, FH, phi)
         for i in range(N):
-            a = si[i, 2]
-            e = si[i, 3]
-            ymeas[i] = _quantise(phi[i] * Y[si[i, 1]] + noise[k, i], quantum[i])
+            a = si[i, LY_CSTART]
+            e = si[i, LY_CEND]
+            ymeas[i] = _quantise(phi[i] * Y[si[i, LY_PLANT]] + noise[k, i], quantum[i])
             if k == 0:
                 _law_init(S, i, ymeas[i], Y[a:e])
             ucmd[i] = _rk4_period(S, i, ymeas[i], Y[a:e], cnext[a:e], Ts, k1, k2, k3, k4, tmp)
@@ -221,7 +205,7 @@ def sampled_run(
             elif v < -umax[i]:
                 v = -umax[i]
             uapp[i] = v
-            hold[1 + i] = v
+            hold[HOLD_U + i] = v
         # the controller states of this interval against the bound (as the reference)
         jmax = -1
         big = -1.0
@@ -238,7 +222,7 @@ def sampled_run(
             C[C_FIDX] = jmax
             C[C_FTIME] = tk
             C[C_FVAL] = Y[jmax]
-            if filled == 0 or tk > rows[0][filled - 1]:
+            if filled == 0 or tk > rows.T[filled - 1]:
                 _sampled_row(filled, tk, tk, Y, S, FH, rows, ucmd, uapp, ymeas, phi, nx)
                 filled += 1
             break
@@ -248,7 +232,7 @@ def sampled_run(
                 break
         if bad_input >= 0:
             C[C_STATUS] = ST_NONFINITE
-            C[C_FIDX] = si[bad_input, 1]
+            C[C_FIDX] = si[bad_input, LY_PLANT]
             C[C_FTIME] = tk
             break
         # grid points on the sample instant carry x(t_k)
@@ -284,21 +268,21 @@ def sampled_run(
         got = min(int(C[C_FILLED]) - 1, n_inner)
         for j in range(got):
             g = g0 + j
-            r_t = rec[0][1 + j]
+            r_t = rec.T[1 + j]
             for q in range(n):
-                rows[1][g, q] = rec[1][1 + j, q]
-            rows[0][g] = r_t
+                rows.X[g, q] = rec.Xs[1 + j, q]
+            rows.T[g] = r_t
             faulted_phi(r_t, S, FH, phi)
             for i in range(N):
-                rows[2][g, i] = uapp[i]
-                rows[3][g, i] = ucmd[i]
-                rows[4][g, i] = ymeas[i]
-                rows[5][g, i] = phi[i]
-                rows[6][g, i] = phi[i] * rec[1][1 + j, si[i, 1]]
+                rows.U[g, i] = uapp[i]
+                rows.UCMD[g, i] = ucmd[i]
+                rows.YMEAS[g, i] = ymeas[i]
+                rows.PHI[g, i] = phi[i]
+                rows.Y[g, i] = phi[i] * rec.Xs[1 + j, si[i, LY_PLANT]]
         filled = g0 + got
         if C[C_STATUS] != ST_OK:
             t_fail = C[C_T]
-            if filled == 0 or t_fail > rows[0][filled - 1]:
+            if filled == 0 or t_fail > rows.T[filled - 1]:
                 _sampled_row(filled, t_fail, t_fail, Y, S, FH, rows, ucmd, uapp, ymeas, phi, nx)
                 filled += 1
             break

@@ -37,7 +37,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .codegen import META_COLUMNS, PlantTables
+from .codegen import PlantTables
+from .contract import (
+    LY_CEND,
+    LY_CSTART,
+    LY_N,
+    META_IO,
+    META_KIND,
+    META_KIND_PROGRAM,
+    META_MEMBERS,
+    META_NSTATES,
+    META_STRIDE,
+    ROW_STATES,
+    ROW_SUB,
+)
 
 
 @dataclass(frozen=True)
@@ -58,7 +71,10 @@ def _owners(sysint: np.ndarray) -> np.ndarray:
     """The row block (subsystem) of every state: plant states first, then controllers."""
     ids = np.arange(sysint.shape[0], dtype=np.int64)
     return np.concatenate(
-        [np.repeat(ids, sysint[:, 0]), np.repeat(ids, sysint[:, 3] - sysint[:, 2])]
+        [
+            np.repeat(ids, sysint[:, LY_N]),
+            np.repeat(ids, sysint[:, LY_CEND] - sysint[:, LY_CSTART]),
+        ]
     )
 
 
@@ -67,18 +83,13 @@ def _foreign_pairs(psi: PlantTables) -> tuple[np.ndarray, np.ndarray]:
     member row ``out, sub, states..., trig places...``; the trig table's own rows read only
     states that a member names too): own states and the foreign first states."""
     subs, cols = [np.empty(0, dtype=np.int64)], [np.empty(0, dtype=np.int64)]
-    col = {name: k for k, name in enumerate(META_COLUMNS)}
     for row in psi.meta.tolist():
-        M, io, stride, k = (
-            row[col["members"]],
-            row[col["io"]],
-            row[col["stride"]],
-            row[col["n_states"]],
-        )
-        if row[col["kind"]] == 0 and k > 0 and M > 0:
+        M, io, stride = row[META_MEMBERS], row[META_IO], row[META_STRIDE]
+        k = row[META_NSTATES]
+        if row[META_KIND] == META_KIND_PROGRAM and k > 0 and M > 0:
             tab = psi.it[io : io + M * stride].reshape(M, stride)
-            subs.append(np.repeat(tab[:, 1], k))
-            cols.append(tab[:, 2 : 2 + k].ravel())
+            subs.append(np.repeat(tab[:, ROW_SUB], k))
+            cols.append(tab[:, ROW_STATES : ROW_STATES + k].ravel())
     return np.concatenate(subs).astype(np.int64), np.concatenate(cols).astype(np.int64)
 
 

@@ -1,6 +1,7 @@
-"""Pack a closed loop into the arrays the compiled driver reads (layout in ``driver_src``).
+"""Pack a closed loop into the arrays the compiled driver reads (layouts in :mod:`.contract`).
 
-Controller parameters ``CP`` per subsystem, starting at its offset ``o``:
+Controller parameters ``CP`` per subsystem, starting at its offset ``o`` (the fields and
+their order: :data:`.contract.CP_FIELDS`, read by the engine as ``CP_*``):
 
 * proposed / nonadaptive (kind 0), length ``4 + 5n``:
   ``D, delta, rho, sigma, Pihat0, b[n], alpha[n], kappa[n-1], kbar[n], xhat0[n]``
@@ -19,11 +20,18 @@ from scipy.integrate import DOP853, RK23, RK45
 from ...control import DominationGains, Gains, ProposedGains
 from ...model.plant import Plant
 from .codegen import PlantTables
+from .contract import (
+    CP_FIELDS,
+    KIND_DOMINATION,
+    KIND_DSC,
+    LAYOUT_COLUMNS,
+    PH_SCALE,
+    TABLEAU_RECORDS,
+    RKTableau,
+)
 from .multistep import MULTISTEP_METHODS, multistep_tableau
 from .rosenbrock import ROSENBROCK_METHODS, rosenbrock_tableau
 from .sparsity import jacobian_colouring
-
-KIND_DSC, KIND_DOMINATION = 0, 1
 
 #: methods the compiled driver runs (SciPy's explicit pairs; tableaux read from SciPy) and
 #: the stiff Rosenbrock-W method of rosenbrock_src (coefficients in .rosenbrock) and the
@@ -34,14 +42,22 @@ COMPILED_METHODS = ("RK23", "RK45", "DOP853", *ROSENBROCK_METHODS, *MULTISTEP_ME
 def gain_vector(g: Gains) -> list[float]:
     """One subsystem's slice of ``CP`` (see module docstring)."""
     if isinstance(g, ProposedGains):
-        rho = g.rho if g.adaptive else 0.0
-        pihat0 = g.Pihat0 if g.adaptive else 0.0
-        return [g.D, g.delta, rho, g.sigma, pihat0, *g.b, *g.alpha, *g.kappa, *g.kbar, *g.xhat0]
-    if isinstance(g, DominationGains):
+        kind = KIND_DSC
+        values = {f: getattr(g, f) for f in ("D", "delta", "sigma", "b", "alpha", "kappa")}
+        values.update(kbar=g.kbar, xhat0=g.xhat0)
+        values["rho"] = g.rho if g.adaptive else 0.0
+        values["Pihat0"] = g.Pihat0 if g.adaptive else 0.0
+    elif isinstance(g, DominationGains):
         if g.L is None:
             raise ValueError("DominationGains.L is None: choose L first (sim.gain_rule)")
-        return [g.L, *g.a, *g.c, *g.xhat0]
-    raise TypeError(f"unknown gains {g!r}")
+        kind = KIND_DOMINATION
+        values = {"L": g.L, "a": g.a, "c": g.c, "xhat0": g.xhat0}
+    else:
+        raise TypeError(f"unknown gains {g!r}")
+    out: list[float] = []
+    for name, (per_n, _) in CP_FIELDS[kind]:
+        out.extend(values[name] if per_n else [values[name]])
+    return out
 
 
 def controller_size(g: Gains) -> int:
@@ -64,29 +80,29 @@ def layout(plant: Plant, gains: list[Gains]) -> Layout:
     for i, g in enumerate(gains):
         size = controller_size(g)
         kind = KIND_DSC if isinstance(g, ProposedGains) else KIND_DOMINATION
-        rows.append((plant.orders[i], off[i], c0, c0 + size, kind, o))
+        row = {"n": plant.orders[i], "plant": off[i], "ctrl_start": c0, "ctrl_end": c0 + size}
+        row.update(kind=kind, cp=o)
+        rows.append([row[c] for c in LAYOUT_COLUMNS])
         c0 += size
         o += len(gain_vector(g))
-    return Layout(np.asarray(rows, dtype=np.int64).reshape(-1, 6), c0, o)
+    return Layout(np.asarray(rows, dtype=np.int64).reshape(-1, len(LAYOUT_COLUMNS)), c0, o)
 
 
 def gain_array(gains: list[Gains]) -> np.ndarray:
     return np.asarray([v for g in gains for v in gain_vector(g)], dtype=np.float64)
 
 
-PH_SCALE, PH_SINE = 0.0, 1.0  #: modes of a row of the sensitivity override ``PH``
-
-
 def sensitivity_overrides(N: int) -> np.ndarray:
-    """``PH`` that leaves every phi_i as the scenario gives it: rows ``[0, 1, 0, 0]``."""
+    """``PH`` that leaves every phi_i as the scenario gives it: rows ``[PH_SCALE, 1, 0, 0]``."""
     ph = np.zeros((N, 4))
+    ph[:, 0] = PH_SCALE
     ph[:, 1] = 1.0
     return ph
 
 
 class System(NamedTuple):
     """What the compiled engine reads of one closed loop (all NumPy arrays; see
-    ``driver_src.py``): a named tuple, so compiled code reads ``S.layout``, not ``S[6]``."""
+    ``rhs_src.py``): a named tuple, so compiled code reads ``S.layout``, not ``S[6]``."""
 
     psi_ints: np.ndarray  #: psi programs and member index tables (.codegen.PlantTables.it)
     psi_floats: np.ndarray  #: psi parameters
@@ -191,3 +207,11 @@ def tableau(method: str) -> tuple:
         int(m.n_stages),
         float(m.error_estimator_order),
     )
+
+
+def tableau_record(method: str) -> tuple:
+    """The tableau of ``method`` as its family's named record (:data:`.contract.TABLEAU_RECORDS`:
+    the engine's steppers read it by field); the explicit pairs' tuple of :func:`tableau` as an
+    :class:`~.contract.RKTableau`."""
+    tab = tableau(method)
+    return tab if isinstance(tab, TABLEAU_RECORDS) else RKTableau._make(tab)

@@ -1,0 +1,92 @@
+"""The carry of a run split into calls (engine source text, not a module).
+
+``C`` (float; the slots ``C_*`` of :mod:`.contract`: time, step size, counters, rows filled,
+status, failure, started flag, rows), the state ``Y`` (n,) and the method's array ``F`` (n,:
+the FSAL derivative of the explicit pairs). A stepper with slots of its own puts them after the
+driver's (``ROS_CARRY_SIZE``, ``LSODA_CARRY_SIZE``). A run split at any stop times takes
+exactly the steps of one call (progress reporting, the stall watch of the real loop).
+"""
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
+    from .contract import (
+        C_FIDX,
+        C_FILLED,
+        C_FTIME,
+        C_FVAL,
+        C_H,
+        C_NFEV,
+        C_REJ,
+        C_ROWS,
+        C_STATUS,
+        C_STEPS,
+        C_T,
+        CARRY_SIZE,
+        ST_OK,
+    )
+    from .head_src import _inline, _jit, math, np
+    from .record_src import _sample
+
+
+@_jit
+def new_carry(X0):
+    """Carry ``(C, Y, F)`` of a run starting from the full closed-loop state ``X0``."""
+    return _carry_slots(CARRY_SIZE), X0.copy(), np.empty(X0.size)
+
+
+@_inline
+def _carry_slots(size):
+    """The carry ``C`` of a run not yet started (no failure), with ``size`` slots (a
+    stepper's own slots follow the driver's)."""
+    C = np.zeros(size)
+    C[C_FIDX] = -1.0
+    C[C_FTIME] = math.nan
+    C[C_FVAL] = math.nan
+    return C
+
+
+@_inline
+def _save_carry(
+    C,
+    Y,
+    y,
+    t,
+    h_abs,
+    nfev,
+    steps,
+    rejected,
+    filled,
+    status,
+    fidx,
+    ftime,
+    fval,
+    S,
+    rec,
+    u,
+    phi,
+    scratch,
+    band,
+):
+    """End of a piece: the failure state as the last row (if any), the state into ``Y`` and
+    the counters into the carry ``C`` (shared by every integrator of the module)."""
+    if status != ST_OK:
+        rows = filled
+        if t > rec.T[filled - 1]:  # keep the failure state as the last row
+            _sample(t, y, S, filled, rec, u, phi, scratch, band)
+            rows = filled + 1
+        C[C_ROWS] = rows
+    else:
+        C[C_ROWS] = filled
+    for q in range(y.size):
+        Y[q] = y[q]
+    C[C_T] = t
+    C[C_H] = h_abs
+    C[C_NFEV] = nfev
+    C[C_STEPS] = steps
+    C[C_REJ] = rejected
+    C[C_FILLED] = filled
+    C[C_STATUS] = status
+    C[C_FIDX] = fidx
+    C[C_FTIME] = ftime
+    C[C_FVAL] = fval

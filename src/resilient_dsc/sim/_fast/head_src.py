@@ -1,0 +1,52 @@
+"""The engine module's head (source text): its imports, the jit decorators and the twin maker.
+
+The first of :data:`.modules.ENGINE_SOURCES`; :mod:`.modules` puts the key line and the
+contract's constants (:func:`.contract.engine_header`) above it. Every later source names
+what it uses of this one in its prelude (``from .head_src import _inline, np, ...``).
+"""
+
+import math
+import types
+
+import numba
+import numpy as np  # noqa: F401
+from numba import prange  # noqa: F401
+
+# names for the later sources (their preludes import them from here)
+from resilient_dsc.sim._fast.contract import Record, SampledRows  # noqa: F401
+from resilient_dsc.sim._fast.jitlaws import (  # noqa: F401
+    domination_init,
+    domination_rhs,
+    dsc_init,
+    dsc_rhs,
+    fault_health,
+)
+from resilient_dsc.sim._fast.stepper import STEPPER_PARTS  # noqa: F401
+from resilient_dsc.sim._fast.system import System  # noqa: F401
+
+_jit = numba.njit(cache=True, error_model="numpy")
+_jit_parallel = numba.njit(cache=True, error_model="numpy", parallel=True)
+_inline = numba.njit(cache=True, error_model="numpy", inline="always")
+
+
+def _twin(fn, name, jit, **callees):
+    """``fn`` compiled again by ``jit`` under its own ``name`` (own cache entry), with the
+    jitted ``callees`` it names swapped for others: its parallel twin (with ``_jit_parallel``
+    the ``prange`` loops over subsystems it inlines run on every core), or a stepper of the
+    one step loop ``_drive``."""
+    py = getattr(fn, "py_func", fn)  # a jitted function or a plain one (the step loop)
+    env = dict(py.__globals__)
+    env.update(callees)
+    twin = types.FunctionType(py.__code__, env, name, py.__defaults__)
+    twin.__qualname__ = name
+    return jit(twin)
+
+
+@_inline
+def _sign(v):
+    return 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
+
+
+@_inline
+def _pow(a, b):
+    return math.pow(a, b)
