@@ -1,0 +1,148 @@
+"""The engine's contract (sim/_fast/contract.py): written once, emitted, read by name."""
+
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from resilient_dsc.control import DominationGains, ProposedGains
+from resilient_dsc.realloop.faults import DropoutFault, RampFault, StepFault
+from resilient_dsc.sim._fast import contract, modules
+from resilient_dsc.sim._fast.health import fault_health
+from resilient_dsc.sim._fast.system import COMPILED_METHODS, gain_vector, tableau_record
+from resilient_dsc.sim.result import STATUS_MESSAGES
+
+FAST = Path(modules.__file__).parent
+
+
+def test_contract_needs_no_numba():
+    """The contract is plain Python: importable in a process without Numba or NumPy."""
+    code = (
+        "import sys; sys.modules['numba'] = None; sys.modules['numpy'] = None\n"
+        "import importlib.util as u\n"
+        f"s = u.spec_from_file_location('c', {str(FAST / 'contract.py')!r})\n"
+        "m = u.module_from_spec(s); s.loader.exec_module(m); print(m.C_STATUS)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == str(contract.C_STATUS)
+
+
+def test_engine_reads_the_contracts_constants():
+    pytest.importorskip("numba")
+    mod = modules.engine_module()
+    consts = contract.engine_constants()
+    assert {"C_STATUS", "L_NJE", "ST_NFEV", "OP_P_MUL_ACC", "FH_KIND", "LY_CP"} <= set(consts)
+    assert {k: getattr(mod, k) for k in consts} == consts
+
+
+def test_constants_unique_where_they_must_be():
+    ops = [v for k, v in contract.engine_constants().items() if k.startswith("OP_")]
+    assert sorted(ops) == sorted(contract.OPCODES.values()) == list(range(len(ops)))
+    slots = [contract.C_JAGE, contract.C_LASTREJ]
+    assert min(slots) == contract.CARRY_SIZE and contract.ROS_CARRY_SIZE == max(slots) + 1
+    assert contract.LSODA_CARRY_SIZE == contract.CARRY_SIZE + len(contract.LSODA_CARRY_SLOTS)
+    assert contract.opcode_constant("stkatan2acc") == "OP_STK_ATAN2_ACC"
+    assert contract.opcode_constant("push_t") != contract.opcode_constant("push_T")
+
+
+def test_status_codes_speak_the_results_vocabulary():
+    assert set(contract.STATUS_CODES) == set(range(len(contract.STATUS_NAMES)))
+    assert {s for s, _ in contract.STATUS_CODES.values()} <= set(STATUS_MESSAGES)
+    assert contract.STATUS_CODES[contract.ST_OK] == ("ok", None)
+
+
+def test_preludes_declare_the_source_order(monkeypatch):
+    assert modules.check_preludes() == []
+    text = modules.module_source()
+    assert "TYPE_CHECKING" not in text and "noqa: F821" not in text
+    assert text.index("def _drive") < text.index("def _rk_step") < text.index("def _ros_step")
+    # a source moved before one it names is reported
+    order = list(modules.ENGINE_SOURCES)
+    k = order.index("loop_src.py")
+    order[k], order[k + 1] = order[k + 1], order[k]
+    monkeypatch.setattr(modules, "ENGINE_SOURCES", tuple(order))
+    assert any("rk_src.py: imports from .loop_src" in p for p in modules.check_preludes())
+
+
+def test_engine_sources_pass_the_undefined_name_check():
+    sources = sorted(FAST.glob("*_src.py"))
+    assert {p.name for p in sources} == set(modules.ENGINE_SOURCES)
+    for p in sources:
+        assert "noqa: F821" not in p.read_text(), p.name
+    ruff = shutil.which("ruff") or str(Path(sys.executable).with_name("ruff"))
+    if not Path(ruff).exists():
+        pytest.skip("ruff not installed")
+    out = subprocess.run(
+        [ruff, "check", "--isolated", "--select", "F821,F401,F811", *map(str, sources)],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stdout
+
+
+def test_gain_vector_follows_the_cp_fields():
+    g = ProposedGains(
+        D=3.0,
+        b=(3.0, 3.0, 1.0),
+        alpha=(5.0, 5.0, 6.0),
+        kappa=(0.01, 0.02),
+        delta=1.0,
+        rho=40.0,
+        sigma=1e-4,
+        k=(0.0, 0.3, 0.4),
+        xhat0=(0.5, 0.6, 0.7),
+        Pihat0=0.25,
+    )
+    cp = gain_vector(g)
+    sl = contract.cp_slices(contract.KIND_DSC, 3)
+    assert len(cp) == sl["end"].start
+    names = [n for n, _ in contract.CP_FIELDS[contract.KIND_DSC]]
+    starts = [sl[n].start for n in names] + [sl["end"].start]
+    got = {n: cp[a:b] for n, a, b in zip(names, starts, starts[1:], strict=False)}
+    assert got["b"] == [3.0, 3.0, 1.0] and got["kappa"] == [0.01, 0.02]
+    assert got["kbar"] == list(g.kbar) and got["xhat0"] == [0.5, 0.6, 0.7]
+    assert got["D"] == [3.0] and got["rho"] == [40.0] and got["sigma"] == [1e-4]
+    assert got["Pihat0"] == [0.25] and got["delta"] == [1.0] and got["alpha"] == [5.0, 5.0, 6.0]
+    d = DominationGains(n=2, L=2.0, a=(1.0, 2.0), c=(3.0, 4.0), xhat0=(0.0, 0.1))
+    assert gain_vector(d) == [2.0, 1.0, 2.0, 3.0, 4.0, 0.0, 0.1]
+    assert len(gain_vector(d)) == contract.cp_slices(contract.KIND_DOMINATION, 2)["end"].start
+
+
+def test_every_method_has_a_named_tableau_record():
+    for method in COMPILED_METHODS:
+        tab = tableau_record(method)
+        assert isinstance(tab, contract.TABLEAU_RECORDS), method
+        assert math.isfinite(getattr(tab, "error_order", 1.0))
+
+
+FAULTS = [
+    StepFault(time=0.1, value=0.5),
+    StepFault(time=0.1, value=0.5, width=0.05),
+    RampFault(time=0.05, rate=2.0),
+    RampFault(time=0.05, rate=2.0, floor=0.6),
+    DropoutFault(time=0.05, period=0.1, duration=0.03, floor=0.2),
+    DropoutFault(time=0.05, period=0.1, duration=0.03, floor=0.2, width=0.01),
+]
+
+
+def test_fault_health_is_one_function_for_both_loops():
+    """The faults' ``health`` and the compiled sampled loop's are the same code, bit for bit."""
+    pytest.importorskip("numba")
+    from resilient_dsc.sim._fast.jitlaws import fault_health as compiled
+
+    ts = np.concatenate([np.linspace(0.0, 0.6, 1201), [0.05, 0.1, 0.15, 0.08, 0.18]])
+    for f in FAULTS:
+        row = np.asarray(f.table_row())
+        assert row[contract.FH_KIND] == contract.FAULT_CODES[f.kind]
+        py = np.array([f.health(float(t)) for t in ts])
+        assert np.array_equal(py, [fault_health(row, float(t)) for t in ts])
+        assert np.array_equal(py, [compiled(row, float(t)) for t in ts]), f
+        assert py.min() < 1.0  # the fault acts on this grid
+    assert fault_health(np.zeros(len(contract.FAULT_COLUMNS)), 0.3) == 1.0
