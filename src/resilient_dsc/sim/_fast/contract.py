@@ -374,7 +374,11 @@ class SampledRows(NamedTuple):
     Y: Any  #: (G + 1, N) y_i = phi_i x_{i,1}
 
 
-#: modes of a row ``[mode, a, w, p]`` of the sensitivity overrides ``S.phi_overrides``
+#: columns of a row ``[mode, a, w, p]`` of the sensitivity overrides ``S.phi_overrides``
+#: (N, 4) and its modes: ``PH_SCALE`` phi_i -> 1 + a (phi_i - 1); ``PH_SINE`` phi_i ->
+#: 1 + a sin(w t + p)
+PH_COLUMNS = ("mode", "a", "w", "p")
+PH_MODE, PH_AMP, PH_FREQ, PH_PHASE = range(len(PH_COLUMNS))
 PH_SCALE, PH_SINE = 0.0, 1.0
 #: the sampled-data hold ``S.hold`` (N + 1,): ``[on, u_1..u_N]``
 HOLD_ON, HOLD_U = 0, 1

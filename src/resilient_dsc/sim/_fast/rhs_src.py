@@ -64,6 +64,10 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         LY_KIND,
         LY_N,
         LY_PLANT,
+        PH_AMP,
+        PH_FREQ,
+        PH_MODE,
+        PH_PHASE,
         PH_SINE,
     )
     from .head_src import (
@@ -129,10 +133,10 @@ def _phi(t, S, phi):
             stk[c0 + 2 + i] = phi[i]
     ph = S.phi_overrides
     for i in range(phi.size):
-        if ph[i, 0] == PH_SINE:
-            phi[i] = 1.0 + ph[i, 1] * math.sin(ph[i, 2] * t + ph[i, 3])
-        elif ph[i, 1] != 1.0:
-            phi[i] = 1.0 + ph[i, 1] * (phi[i] - 1.0)
+        if ph[i, PH_MODE] == PH_SINE:
+            phi[i] = 1.0 + ph[i, PH_AMP] * math.sin(ph[i, PH_FREQ] * t + ph[i, PH_PHASE])
+        elif ph[i, PH_AMP] != 1.0:
+            phi[i] = 1.0 + ph[i, PH_AMP] * (phi[i] - 1.0)
 
 
 @_inline

@@ -25,6 +25,9 @@ from .contract import (
     KIND_DOMINATION,
     KIND_DSC,
     LAYOUT_COLUMNS,
+    PH_AMP,
+    PH_COLUMNS,
+    PH_MODE,
     PH_SCALE,
     TABLEAU_RECORDS,
     RKTableau,
@@ -94,9 +97,9 @@ def gain_array(gains: list[Gains]) -> np.ndarray:
 
 def sensitivity_overrides(N: int) -> np.ndarray:
     """``PH`` that leaves every phi_i as the scenario gives it: rows ``[PH_SCALE, 1, 0, 0]``."""
-    ph = np.zeros((N, 4))
-    ph[:, 0] = PH_SCALE
-    ph[:, 1] = 1.0
+    ph = np.zeros((N, len(PH_COLUMNS)))
+    ph[:, PH_MODE] = PH_SCALE
+    ph[:, PH_AMP] = 1.0
     return ph
 
 
