@@ -24,7 +24,8 @@ from ..errors import InputError
 from ..fmuplant.instance import FmuError, FmuInstance
 from ..fmuplant.loop import FmuClosedLoop
 from ..fmuplant.spec import scaled_start
-from .reference import RawTrajectory, ReferenceOptions, failure_record, integrate_reference
+from .options import SolverOptions
+from .reference import RawTrajectory, failure_record, integrate_reference
 from .result import SimulationResult
 
 #: methods an FMU run integrates with (the reference path's, ROS34PW2 is compiled-only)
@@ -57,7 +58,7 @@ def run_fmu_loop(
     scenario,
     gains,
     t_grid: np.ndarray,
-    opts: ReferenceOptions,
+    opts: SolverOptions,
     assemble,
     *,
     info: dict | None = None,
