@@ -42,6 +42,27 @@ from ..errors import InputError
 from ..integrators import driver_entry
 from ..scenarios import Scenario, load_scenario
 from ..scenarios.expr import Binary, Call, Expr, Num, Var
+from ._fast.contract import (
+    BI_FIDX,
+    BI_FTIME,
+    BI_FVAL,
+    BI_NFEV,
+    BI_REJ,
+    BI_STATUS,
+    BI_STEPS,
+    MET_IAE,
+    MET_MAX_U,
+    MET_PIHAT,
+    MET_SETTLING,
+    MET_UB,
+    PH_AMP,
+    PH_COLUMNS,
+    PH_FREQ,
+    PH_MODE,
+    PH_PHASE,
+    PH_SCALE,
+    PH_SINE,
+)
 from .choice import PROBE_GAIN as PROBE_GAIN  # re-exported (documented here)
 from .choice import (
     PROBE_METHOD,
@@ -178,14 +199,16 @@ def sine_sensitivity(a: float, w: float, p: float) -> Expr:
 
 
 def variation_overrides(N: int, var: Mapping, k: int) -> np.ndarray:
-    """The driver's sensitivity override ``PH`` (N, 4) of variation ``k`` (see driver_src)."""
-    ph = np.zeros((N, 4))
+    """The driver's sensitivity override ``PH`` (N, 4) of variation ``k`` (its columns:
+    :data:`._fast.contract.PH_COLUMNS`)."""
+    ph = np.zeros((N, len(PH_COLUMNS)))
     sine = variation_sine(N, var, k)
     if sine is None:
-        ph[:, 1] = variation_amplitudes(N, var, k)
+        ph[:, PH_MODE] = PH_SCALE
+        ph[:, PH_AMP] = variation_amplitudes(N, var, k)
         return ph
-    a, w, p = sine
-    ph[:, 0], ph[:, 1], ph[:, 2], ph[:, 3] = 1.0, a, w, p
+    ph[:, PH_MODE] = PH_SINE
+    ph[:, PH_AMP], ph[:, PH_FREQ], ph[:, PH_PHASE] = sine
     return ph
 
 
@@ -508,9 +531,9 @@ def _compiled(scenario, variations, controller, workers, grid, opts, progress) -
 def _run_dict(k, scenario, gains, metrics, info, opts) -> dict:
     from .compiled import STATUS_CODES, failure_dict
 
-    code = int(info[0])
+    code = int(info[BI_STATUS])
     status = STATUS_CODES[code][0]
-    failure = failure_dict(code, info[1], info[2], info[3], opts)
+    failure = failure_dict(code, info[BI_FIDX], info[BI_FTIME], info[BI_FVAL], opts)
     message = STATUS_MESSAGES[status]
     if failure is not None:
         idx = failure.pop("index")
@@ -522,7 +545,9 @@ def _run_dict(k, scenario, gains, metrics, info, opts) -> dict:
     kinds = [g.kind for g in gains]
     subs = []
     for i in range(scenario.N):
-        ub, st, iae, mu, pihat = (float(v) for v in metrics[i])
+        row = metrics[i]  # the columns of _fast.contract.METRIC_COLUMNS
+        ub, st, iae = float(row[MET_UB]), float(row[MET_SETTLING]), float(row[MET_IAE])
+        mu, pihat = float(row[MET_MAX_U]), float(row[MET_PIHAT])
         subs.append(
             {
                 "subsystem": i + 1,
@@ -539,7 +564,11 @@ def _run_dict(k, scenario, gains, metrics, info, opts) -> dict:
         "status": status,
         "message": message,
         "failure": failure,
-        "stats": {"nfev": int(info[4]), "steps": int(info[5]), "rejected": int(info[6])},
+        "stats": {
+            "nfev": int(info[BI_NFEV]),
+            "steps": int(info[BI_STEPS]),
+            "rejected": int(info[BI_REJ]),
+        },
         "subsystems": subs,
     }
 
