@@ -115,7 +115,7 @@ def test_max_nfev_budget(example2):
 
 
 def test_implicit_method_is_refused(example2):
-    with pytest.raises(InputError, match="compiled backend runs RK23, RK45, DOP853"):
+    with pytest.raises(InputError, match="compiled backend runs RK23, RK45, Tsit5, DOP853"):
         simulate(example2, backend="compiled", method="Radau")
 
 

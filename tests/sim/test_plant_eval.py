@@ -143,7 +143,13 @@ def test_repeats_are_computed_once():
 
 
 SCENARIOS = ["example1", "example2", "ring:7"]
-SCENARIOS += [str(p) for p in sorted((ROOT / "examples").glob("*.toml"))]
+#: every shipped scenario file with an expression plant and controller tables (a plant FMU
+#: has no programs; a plant file for ``design`` has no gains yet)
+SCENARIOS += [
+    str(p)
+    for p in sorted((ROOT / "examples").glob("*.toml"))
+    if "[plant]" not in p.read_text() and "[subsystems.controller]" in p.read_text()
+]
 SCENARIOS += [str(ROOT / "benchmarks" / "data" / "user3x3.toml")]
 
 
