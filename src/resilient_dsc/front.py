@@ -12,6 +12,7 @@ from pathlib import Path
 
 from .errors import InputError
 from .realloop import simulate_realloop
+from .requirements import Requirement, as_requirement, with_requirement
 from .scenarios import Scenario
 from .sim.result import SimulationResult
 from .sim.simulate import BACKENDS, cached_scenario, simulate_loop
@@ -36,6 +37,7 @@ def simulate(
     noise: dict | None = None,
     signals: list[str] | None = None,
     progress=None,
+    requirement: str | Requirement | None = None,
 ) -> SimulationResult:
     """Run the closed loop of ``scenario`` and return its result (never raises on divergence).
 
@@ -80,6 +82,11 @@ def simulate(
         (:mod:`resilient_dsc.sim.progress`); a callable ``progress(t, t_end, nfev)`` is called
         as the run advances.
 
+    requirement : str or Requirement, optional
+        An STL formula over the run's signals (docs/requirements.md): its robustness goes to
+        ``result.info["requirement"]`` (``formula``, ``robustness``, ``satisfied``); with
+        ``signals`` the formula's signals are stored too.
+
     Returns
     -------
     SimulationResult
@@ -87,6 +94,7 @@ def simulate(
     """
     if not isinstance(scenario, Scenario):
         scenario = cached_scenario(scenario)
+    requirement = None if requirement is None else as_requirement(requirement)  # parse first
     if backend is not None and backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     devices = dict(sample_period=sample_period, u_max=u_max, quantum=quantum, noise=noise)
@@ -108,5 +116,15 @@ def simulate(
             raise InputError("signals: a real-loop run stores every signal; omit signals")
         # backend unset: the real loop's own default (realloop decides what it can compile)
         chosen = {} if backend is None else {"backend": backend}
-        return simulate_realloop(scenario, **chosen, **common, **devices)
-    return simulate_loop(scenario, backend=backend, signals=signals, progress=progress, **common)
+        return _judged(simulate_realloop(scenario, **chosen, **common, **devices), requirement)
+    if requirement is not None and signals is not None:
+        signals = [*signals, *requirement.signals]
+    run = simulate_loop(scenario, backend=backend, signals=signals, progress=progress, **common)
+    return _judged(run, requirement)
+
+
+def _judged(result: SimulationResult, requirement) -> SimulationResult:
+    """``result`` with the robustness of ``requirement`` in its info (None: as it is)."""
+    if requirement is None:
+        return result
+    return with_requirement(result, requirement)

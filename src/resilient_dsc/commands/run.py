@@ -29,6 +29,7 @@ FULL_VALUES = 10_000_000  #: above this many trajectory values (rows x signals):
 CSV_VALUES = 2_000_000  #: above this many values the trajectory is Parquet, not CSV
 KEEP_ALL_X1_U = 50_000_000  #: store every x_{i,1}, u_i (to pick the worst) up to this many
 FIRST_SUBSYSTEMS = 3  #: subsystems always in the default selection
+EXIT_VIOLATION = 4  #: exit code when --requirement is violated (as falsify's)
 TABLE_ROWS = 20  #: above this many subsystems the printed table shows a selection
 
 
@@ -64,6 +65,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         choices=(*METHODS, *COMPILED_ONLY_METHODS),
         help="integrator (default: chosen automatically, see stats.choice in summary.json; "
         "ROS34PW2 runs on the compiled backend only)",
+    )
+    p.add_argument(
+        "--requirement",
+        metavar="FORMULA",
+        help="an STL formula over the run's signals, e.g. "
+        "'eventually[0:3](always(abs(x1_1) < 0.01))' (docs/requirements.md): its robustness "
+        "goes to summary.json and the exit code is 4 when it is violated",
     )
     p.add_argument("--rtol", type=positive, help="relative tolerance (default 1e-11)")
     p.add_argument("--atol", type=positive, help="absolute tolerance (default 1e-13)")
@@ -195,6 +203,7 @@ def main(args: argparse.Namespace) -> int:
                 + (" and of the worst subsystem" if pick_worst else "")
                 + "; metrics of every subsystem go to summary.json (choose with --signals)"
             )
+    requirement = _requirement(args, scenario)
     backend = {} if args.backend is None else {"backend": args.backend}
     if signals is not None and args.backend is None:
         backend = {"backend": "compiled"}
@@ -215,6 +224,7 @@ def main(args: argparse.Namespace) -> int:
             quantum=args.quantum,
             noise=_noise(args),
             progress=True,
+            requirement=requirement,
             **backend,
             **({} if signals is None else {"signals": signals}),
         )
@@ -244,7 +254,7 @@ def main(args: argparse.Namespace) -> int:
         write_parquet(result, out / "trajectory.parquet")
     else:
         result.to_csv(out / "trajectory.csv")
-    result.write_summary(out / "summary.json")
+    write_summary(result, out / "summary.json")
     complete = all(f"x{i}_1" in result and f"u{i}" in result for i in range(1, result.N + 1))
     if not args.no_plots:
         if complete and result.N <= TABLE_ROWS:
@@ -264,5 +274,41 @@ def main(args: argparse.Namespace) -> int:
     )
     if "realloop" in result.info:
         print(f"real loop: {result.info['realloop']}")
+    verdict = result.info.get("requirement")
+    if verdict is not None:
+        word = "met" if verdict["satisfied"] else "VIOLATED"
+        rho = verdict["robustness"]
+        print(f"requirement {word}: robustness {rho:+.6g} of {verdict['formula']}")
     result.raise_for_status()
+    if verdict is not None and not verdict["satisfied"]:
+        return EXIT_VIOLATION
     return 0
+
+
+def _requirement(args: argparse.Namespace, scenario):
+    """The parsed ``--requirement`` with its signals checked against the closed loop."""
+    from ..requirements import loop_signal_names, parse_requirement
+
+    if args.requirement is None:
+        return None
+    try:
+        req = parse_requirement(args.requirement)
+    except InputError as exc:
+        raise InputError(f"--requirement: {exc}") from None
+    kinds = [args.controller or s.controller.kind for s in scenario.subsystems]
+    return req.check_for(loop_signal_names(scenario.orders, kinds), "--requirement")
+
+
+def write_summary(result, path: Path) -> Path:
+    """``summary.json``: :meth:`SimulationResult.summary_dict`, and the requirement's verdict
+    (``{"formula", "robustness", "satisfied"}``) at the top level when one was given."""
+    import json
+
+    from .._atomic import write_text
+    from ..sim.result import _jsonable
+
+    data = result.summary_dict()
+    if "requirement" in result.info:
+        data["requirement"] = result.info["requirement"]
+    write_text(path, json.dumps(_jsonable(data), indent=2) + "\n")
+    return path
