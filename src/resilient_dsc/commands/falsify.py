@@ -68,6 +68,7 @@ def main(args: argparse.Namespace) -> int:
         print(
             f"worst: trial {w['index']}: {axes}: {m.get('status')}, ultimate bound "
             f"{_g(m.get('ultimate_bound'))}, peak |u| {_g(m.get('max_abs_u'))}"
+            + (f", robustness {_g(m.get('robustness'))}" if "robustness" in m else "")
         )
         rep = r.get("reproduced") or {}
         print(
@@ -77,11 +78,12 @@ def main(args: argparse.Namespace) -> int:
     if res.violated:
         print(
             f"violation found: first at trial {res.first_violation}; margin {res.margin:+.4g} "
-            "decades (exit 4)"
+            f"{r.get('margin_units', 'decades')} (exit 4)"
         )
         sys.stdout.flush()
         return EXIT_VIOLATION
-    print(f"no violation found in {res.trials} trials; margin {_g(res.margin)} decades")
+    units = r.get("margin_units", "decades")
+    print(f"no violation found in {res.trials} trials; margin {_g(res.margin)} {units}")
     sys.stdout.flush()
     return 0
 

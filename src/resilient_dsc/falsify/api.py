@@ -22,12 +22,14 @@ from ..sim.simulate import resolve_gains
 from ..sweep.execute import open_client
 from ..sweep.run import apply_gain, load_base
 from ..tune.api import trial_bar
-from ..tune.evaluate import RunSetup, make_setup, run_jobs
+from ..tune.evaluate import RunSetup, make_setup, run_jobs, with_requirement
 from ..tune.space import gain_table
 from ..tune.training import variation
 from . import search as sr
 from .measure import violated, violation
 from .spec import FalsifySpec, falsify_spec_from_dict, load_falsify_spec
+
+INF = float("inf")
 
 #: exit code of ``resilient-dsc falsify`` when a trial violated the requirement
 EXIT_VIOLATION = 4
@@ -85,6 +87,8 @@ def setup_of(spec: FalsifySpec) -> tuple[RunSetup, object]:
         spec.scenario, spec.controller, 1.0, spec.violation.stable_bound, spec.solver.kwargs()
     )
     scenario = load_base(setup.ref)
+    req = spec.violation.requirement(scenario.N)
+    setup = with_requirement(setup, req, f"{spec.source}: violation.stl")
     horizon = spec.horizon if spec.horizon is not None else scenario.horizon
     if horizon <= 5.0:
         raise InputError(
@@ -147,7 +151,7 @@ def falsify(
                 results.append(rows)
                 continue
             row = dict(rows[0])
-            attrs = {k: (v if v != float("inf") else None) for k, v in row.items()}
+            attrs = {k: (v if v not in (INF, -INF) else None) for k, v in row.items()}
             attrs["violated"] = violated(row, rule)
             results.append((violation(row, rule), attrs))
         return results

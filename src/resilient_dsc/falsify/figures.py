@@ -28,7 +28,8 @@ def trajectory_figure(spec: FalsifySpec, scenario, gains, worst, setup) -> Figur
             ax1.plot(r.t, r[f"x{i}_1"], style, color=c, lw=1.1, label=f"$x_{{{i},1}}$ {label}")
             ax2.plot(r.t, r[f"phi{i}"], style, color=c, lw=1.1, label=rf"$\phi_{{{i}}}$ {label}")
     b = spec.violation.stable_bound
-    ax1.axhspan(-b, b, color="0.85", zorder=0, label=f"|x| < bound {b:g}")
+    if b is not None:
+        ax1.axhspan(-b, b, color="0.85", zorder=0, label=f"|x| < bound {b:g}")
     ax1.set_ylabel("$x_{i,1}$ (scenario units)")
     ax2.set_ylabel(r"sensitivity $\phi_i(t)$")
     ax2.set_xlabel("t (s)")
@@ -59,7 +60,10 @@ def violation_figure(spec: FalsifySpec, hist: list[dict], first: int | None) -> 
     if first is not None:
         ax.axvline(first, color="tab:red", lw=0.8, ls=":", label=f"first violation (trial {first})")
     ax.set_xlabel("trial (1-based, ask order)")
-    ax.set_ylabel("violation measure (decades past the bound)")
+    if spec.violation.stl is None:
+        ax.set_ylabel("violation measure (decades past the bound)")
+    else:
+        ax.set_ylabel("violation measure: minus the STL robustness")
     ax.set_title(f"{spec.name}: sampler {spec.sampler}, batch {spec.batch}", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)

@@ -76,10 +76,14 @@ def reproduce(path: Path, setup) -> dict:
     from ..scenarios import load_scenario
 
     solver = dict(setup.solver)
-    res = simulate(load_scenario(path), max_nfev=solver.get("max_nfev"))
+    req = setup.requirement
+    res = simulate(load_scenario(path), max_nfev=solver.get("max_nfev"), requirement=req)
     ubs = [s["ultimate_bound"] for s in res.summary()]
     ub = max(float(u) for u in ubs) if res.status == "ok" and None not in ubs else None
-    return {"status": res.status, "ultimate_bound": ub, "message": res.message}
+    out = {"status": res.status, "ultimate_bound": ub, "message": res.message}
+    if req is not None:
+        out["robustness"] = res.info["requirement"]["robustness"]
+    return out
 
 
 def write_outputs(
@@ -104,7 +108,10 @@ def write_outputs(
         "violation_rule": {
             "stable_bound": spec.violation.stable_bound,
             "max_abs_u": spec.violation.max_abs_u,
+            "stl": spec.violation.stl,
+            "formula": None if setup.requirement is None else setup.requirement.text,
         },
+        "margin_units": "decades" if setup.requirement is None else "robustness",
         "horizon": setup.horizon,
         "solver": dict(setup.solver),
         "trials": {
@@ -131,6 +138,13 @@ def write_outputs(
         rep["agrees"] = (
             ub is not None and ub0 is not None and abs(ub - ub0) <= REPRODUCE_RTOL * abs(ub0)
         ) or (ub is None and worst["metrics"].get("status") in ("diverged", "failed"))
+        if setup.requirement is not None:  # the formula's robustness, from the rerun
+            rho, rho0 = rep["robustness"], worst["metrics"].get("robustness")
+            rep["search_robustness"] = rho0
+            rep["agrees"] = rep["agrees"] and (
+                (rho0 is None and not math.isfinite(rho))
+                or (rho0 is not None and abs(rho - rho0) <= REPRODUCE_RTOL * max(abs(rho0), 1e-6))
+            )
         report["reproduced"] = rep
         report["files"].append("worst.toml")
         if plots:
@@ -175,9 +189,12 @@ def _g(v, digits: int = 4) -> str:
 
 def markdown(spec: FalsifySpec, r: dict) -> str:
     """report.md: setup, verdict, worst profile, reproduction, files."""
-    rule = f"ultimate bound < {spec.violation.stable_bound:g}" + (
-        f" and peak |u| <= {spec.violation.max_abs_u:g}" if spec.violation.max_abs_u else ""
-    )
+    if r["violation_rule"]["formula"] is not None:
+        rule = f"robustness >= 0 of the STL formula `{r['violation_rule']['formula']}`"
+    else:
+        rule = f"ultimate bound < {spec.violation.stable_bound:g}" + (
+            f" and peak |u| <= {spec.violation.max_abs_u:g}" if spec.violation.max_abs_u else ""
+        )
     box = ", ".join(
         f"{b['axis']} in [{b['low']:g}, {b['high']:g}] ({b['scale']})" for b in r["box"]
     )
@@ -207,7 +224,8 @@ def markdown(spec: FalsifySpec, r: dict) -> str:
         lines += [
             verdict,
             "",
-            f"Margin (minus the largest violation measure, decades): **{r['margin']:+.4g}**.",
+            f"Margin (minus the largest violation measure, {r['margin_units']}): "
+            f"**{r['margin']:+.4g}**.",
             "",
             f"## Worst profile (trial {w['index']}, violation measure {w['violation']:+.4g})",
             "",
@@ -217,7 +235,8 @@ def markdown(spec: FalsifySpec, r: dict) -> str:
             "",
             f"Status {m.get('status')}, ultimate bound {_g(m.get('ultimate_bound'))}, peak "
             f"abs(u) {_g(m.get('max_abs_u'))}, IAE x1 {_g(m.get('iae_x1'))}, settling time "
-            f"{_g(m.get('settling_time'))} s.",
+            f"{_g(m.get('settling_time'))} s"
+            + (f", robustness {_g(m.get('robustness'))}." if "robustness" in m else "."),
             "",
         ]
         rep = r.get("reproduced")

@@ -22,7 +22,7 @@ def falsify_spec_of(spec: TuneSpec, r: int) -> FalsifySpec:
         trials=spec.falsify.trials,
         seed=spec.seed + r,
         axes=spec.axes,
-        violation=Violation(spec.stable_bound, spec.max_abs_u),
+        violation=Violation(spec.stable_bound, spec.max_abs_u, getattr(spec, "stl", None)),
         sampler=spec.falsify.sampler,
         batch=max(2, spec.batch),
         solver=spec.solver,

@@ -19,6 +19,10 @@ specs, each distribution read as the interval to search) and the requirement to 
     [violation]
     stable_bound = 0.1
     max_abs_u = 500.0                # optional
+    stl = "always(abs(u2) < 40)"     # optional: an STL formula (docs/requirements.md)
+
+``[violation]`` needs ``stable_bound`` or ``stl`` (or both: the requirement is then their
+conjunction, the shorthand read as its formula).
 
 The file is data (read with :mod:`tomllib`, nothing evaluated). The ``[uncertainty]`` table
 is read by the tune-spec reader (:func:`resilient_dsc.tune.spec.uncertainty_axes`): the same
@@ -37,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..requirements import formula_field
 from ..scenarios.schema import CONTROLLER_TYPES, one_line, read_toml_file
 from ..sweep.spec import GAIN_FIELDS, RandomAxis, number_field, positive_field, relative_scenario
 from ..tune.spec import (
@@ -74,10 +79,21 @@ _TOP = {
 
 @dataclass(frozen=True)
 class Violation:
-    """The requirement: ultimate bound below ``stable_bound``, optionally peak |u| <= max_abs_u."""
+    """The requirement: ultimate bound below ``stable_bound``, optionally peak |u| <= max_abs_u,
+    and/or an STL formula ``stl`` (all given: their conjunction)."""
 
-    stable_bound: float
+    stable_bound: float | None
     max_abs_u: float | None = None
+    stl: str | None = None
+
+    def requirement(self, N: int):
+        """The :class:`~resilient_dsc.requirements.Requirement` with ``stl`` (None without:
+        the shorthand rule keeps its own measure, bit for bit)."""
+        from ..requirements import combine, parse_requirement, shorthand
+
+        if self.stl is None:
+            return None
+        return combine(parse_requirement(self.stl), shorthand(N, self.stable_bound, self.max_abs_u))
 
 
 @dataclass(frozen=True)
@@ -114,6 +130,8 @@ class FalsifySpec:
         data = asdict(self)
         data.pop("trials")
         data.pop("source")
+        if data["violation"]["stl"] is None:  # specs without a formula keep their fingerprint
+            del data["violation"]["stl"]
         text = json.dumps(data, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -170,17 +188,23 @@ def falsify_spec_from_dict(
 
 
 def violation_of(value, fail) -> Violation:
-    """The ``[violation]`` table: ``stable_bound`` (required) and optional ``max_abs_u``."""
+    """The ``[violation]`` table: ``stable_bound`` and/or ``stl``, optional ``max_abs_u``."""
     if not isinstance(value, Mapping):
-        fail("violation", "missing: a table with stable_bound (and optional max_abs_u)")
-    extra = sorted(set(value) - {"stable_bound", "max_abs_u"})
+        fail("violation", "missing: a table with stable_bound or stl (and optional max_abs_u)")
+    extra = sorted(set(value) - {"stable_bound", "max_abs_u", "stl"})
     if extra:
-        fail(f"violation.{extra[0]}", "unknown key (known: stable_bound, max_abs_u)")
-    if "stable_bound" not in value:
-        fail("violation.stable_bound", "missing: the ultimate bound every run must stay below")
-    sb = positive_field(value["stable_bound"], "violation.stable_bound", fail)
+        fail(f"violation.{extra[0]}", "unknown key (known: stable_bound, max_abs_u, stl)")
+    stl = formula_field(value.get("stl"), "violation.stl", fail)
+    if "stable_bound" not in value and stl is None:
+        fail(
+            "violation.stable_bound",
+            "missing: the ultimate bound every run must stay below (or an STL formula, stl)",
+        )
+    sb = value.get("stable_bound")
+    sb = None if sb is None else positive_field(sb, "violation.stable_bound", fail)
     mu = value.get("max_abs_u")
-    return Violation(sb, None if mu is None else positive_field(mu, "violation.max_abs_u", fail))
+    mu = None if mu is None else positive_field(mu, "violation.max_abs_u", fail)
+    return Violation(sb, mu, stl)
 
 
 def _gains(table, controller: str | None, fail) -> tuple[GainOverride, ...]:

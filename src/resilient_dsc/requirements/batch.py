@@ -36,13 +36,11 @@ def robustness_batch(
     -inf for a run that did not reach the horizon.
     """
     from ..sim.batch import simulate_batch
-    from ..sim.simulate import resolve_gains
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
-    gains = resolve_gains(scenario, controller)
-    names = loop_signal_names([g.n for g in gains], [g.kind for g in gains])
-    requirement.check_signals(names)
+    kinds = [controller or s.controller.kind for s in scenario.subsystems]
+    requirement.check_signals(loop_signal_names(scenario.orders, kinds))
     if requirement.from_metrics:
         runs = simulate_batch(
             scenario, variations, controller=controller, workers=workers, **settings

@@ -270,3 +270,17 @@ def with_requirement(result, requirement: Requirement):
 
     rho = requirement.of_result(result)
     return replace(result, info={**result.info, "requirement": verdict_of(requirement, rho)})
+
+
+def formula_field(value, fld: str, fail) -> str | None:
+    """A spec's STL formula field, parsed at reading time: ``fail(fld, msg)`` on a syntax
+    error (the message names the column); None when absent."""
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        fail(fld, f"expected an STL formula (a string), got {value!r}")
+    try:
+        parse_requirement(value)
+    except InputError as exc:
+        fail(fld, str(exc).removeprefix("requirement: "))
+    return value.strip()

@@ -116,12 +116,14 @@ def prepare(
         horizon=plan.settings.horizon,
         output_step=plan.settings.output_step,
         stable_bound=spec.stable_bound,
+        **({} if spec.requirement is None else {"requirement": plan.settings.requirement.text}),
         solver=dict(spec.solver),
         axis_columns=list(plan.axis_columns),
         n_runs=len(plan.runs),
         n_rows=plan.n_units,
     )
-    existing = store.read_results(out, store.results_schema(plan.axis_columns))
+    schema = store.results_schema(plan.axis_columns, plan.settings.columns)
+    existing = store.read_results(out, schema)
     return plan, meta, existing, changed
 
 
@@ -195,7 +197,7 @@ def sweep(
     out = Path(out)
     plan, meta, existing, changed = prepare(spec, out, retry_failed)
     done = store.done_keys(existing)
-    schema = store.results_schema(plan.axis_columns)
+    schema = store.results_schema(plan.axis_columns, plan.settings.columns)
     if retry_failed:
         bad = failed_keys(existing)
         todo = [(p, c) for p, c in plan.units if (p.run_id, c) in bad]
@@ -296,7 +298,7 @@ def sweep(
 
 def ordered(table: pa.Table | None, plan: Plan) -> pa.Table:
     """The rows of this plan's (run, controller) pairs, in plan order."""
-    schema = store.results_schema(plan.axis_columns)
+    schema = store.results_schema(plan.axis_columns, plan.settings.columns)
     if table is None:
         return schema.empty_table()
     where = {

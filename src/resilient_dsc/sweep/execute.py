@@ -271,13 +271,16 @@ def run_units(
                     p,
                     c,
                     "KilledWorker: the worker died twice while running this run alone; not retried",
+                    columns=settings.columns,
                 )
             ]
         except Exception as exc:
             if fut.status != "error" or isinstance(exc, FutureCancelledError):
                 raise  # lost scheduler, cancelled: stop here; the sweep resumes later
             return [
-                failed_row(p, c, f"task failed twice: {type(exc).__name__}: {exc}")
+                failed_row(
+                    p, c, f"task failed twice: {type(exc).__name__}: {exc}", 0.0, settings.columns
+                )
                 for p, c in batch
             ]
 

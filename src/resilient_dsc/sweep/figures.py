@@ -3,6 +3,9 @@
 A map cell is one (phi_amplitude, phi_frequency) grid point; it aggregates every run in it
 (the Monte Carlo samples and any other grid axis) by the **worst case**: the largest
 ultimate bound, and the cell is stable only if every run in it is ``stable``.
+With a requirement (an STL formula) a cell also has the smallest robustness of its runs and
+``robustness_<controller>.png`` colours the map by it (diverging at 0: the requirement's
+edge); "stable" then means the requirement holds.
 The boundary of a controller at a frequency is the largest grid amplitude a* such that
 every cell with amplitude <= a* is stable (the contiguous stable range from the smallest
 amplitude); ``first_failing`` is the next grid amplitude, or None when the whole column is
@@ -40,6 +43,7 @@ class Cells:
     bound: np.ndarray  #: (A, W) worst ultimate bound over finished runs (nan if none)
     status: np.ndarray  #: (A, W) "stable" | "unstable" | "diverged" | "failed" | "" (no runs)
     runs: np.ndarray  #: (A, W) rows in the cell
+    robustness: np.ndarray | None = None  #: (A, W) least robustness (-inf: unfinished run)
 
 
 _RANK = {"stable": 0, "unstable": 1, "diverged": 2, "failed": 3}
@@ -52,20 +56,28 @@ def cells(table: pa.Table, controller: str) -> Cells:
     freq = np.asarray(rows["phi_frequency"].to_numpy(zero_copy_only=False), float)
     ub = rows["ultimate_bound"].to_pylist()
     st = rows["status"].to_pylist()
+    has_rho = "robustness" in rows.column_names
+    rho_rows = rows["robustness"].to_pylist() if has_rho else None
     A = np.unique(table["phi_amplitude"].to_numpy(zero_copy_only=False))
     W = np.unique(table["phi_frequency"].to_numpy(zero_copy_only=False))
     bound = np.full((A.size, W.size), np.nan)
     status = np.full((A.size, W.size), "", dtype=object)
     count = np.zeros((A.size, W.size), int)
+    rho = np.full((A.size, W.size), np.inf) if has_rho else None
     ia, iw = np.searchsorted(A, amp), np.searchsorted(W, freq)
     for r in range(len(st)):
         i, j = ia[r], iw[r]
         count[i, j] += 1
+        if rho is not None:  # an unfinished (null) run counts as -inf
+            v = rho_rows[r] if st[r] in ("stable", "unstable") else None
+            rho[i, j] = min(rho[i, j], -np.inf if v is None else v)
         if status[i, j] == "" or _RANK[st[r]] > _RANK[status[i, j]]:
             status[i, j] = st[r]
         if st[r] in ("stable", "unstable") and ub[r] is not None:
             bound[i, j] = ub[r] if math.isnan(bound[i, j]) else max(bound[i, j], ub[r])
-    return Cells(A, W, bound, status, count)
+    if rho is not None:
+        rho[count == 0] = np.nan
+    return Cells(A, W, bound, status, count, rho)
 
 
 def boundary(c: Cells) -> list[dict]:
@@ -125,7 +137,7 @@ def map_figure(c: Cells, controller: str, plan: Plan, scope: str, lo: float, hi:
     bar = fig.colorbar(mesh, ax=ax)
     bar.set_label("worst ultimate bound max_i |x_i,1| over the last 5 s\n(same scale in every map)")
     sb = plan.spec.stable_bound
-    if lo <= sb <= hi:
+    if sb is not None and lo <= sb <= hi:
         bar.ax.axhline(sb, color="red", lw=2)
         bar.ax.text(
             -0.1,
@@ -163,7 +175,9 @@ def map_figure(c: Cells, controller: str, plan: Plan, scope: str, lo: float, hi:
                 facecolor="0.45",
                 edgecolor="white",
                 hatch="///",
-                label=f"unstable (bound >= {sb:g})",
+                label=f"unstable (bound >= {sb:g})"
+                if plan.spec.requirement is None
+                else "requirement violated",
             ),
             Line2D([], [], marker="x", color="black", ls="", mew=2, label="diverged / failed"),
         ],
@@ -171,6 +185,57 @@ def map_figure(c: Cells, controller: str, plan: Plan, scope: str, lo: float, hi:
         bbox_to_anchor=(0.5, -0.12),
         ncol=2,
         fontsize=8,
+    )
+    return fig
+
+
+def robustness_figure(
+    c: Cells, controller: str, plan: Plan, scope: str, all_cells: dict[str, Cells]
+) -> Figure:
+    """Least robustness of the requirement over amplitude x frequency: diverging colours
+    centred on 0 (blue: met with margin, red: violated) on a symmetric log scale (linear
+    within 1e-3 of the largest |robustness|), one scale for every controller; unfinished runs
+    (robustness -inf) grey with an x."""
+    from matplotlib.colors import SymLogNorm
+
+    vals = np.concatenate(
+        [k.robustness[np.isfinite(k.robustness)] for k in all_cells.values()]
+        if all_cells
+        else [np.zeros(0)]
+    )
+    span = float(np.max(np.abs(vals))) if vals.size else 1.0
+    span = span if span > 0 else 1.0
+    fig = Figure(figsize=(7.5, 5.5), layout="constrained")
+    ax = fig.add_subplot()
+    W, A = c.frequencies.size, c.amplitudes.size
+    shown = np.where(np.isfinite(c.robustness), c.robustness, np.nan)
+    mesh = ax.pcolormesh(
+        np.arange(W + 1) - 0.5,
+        np.arange(A + 1) - 0.5,
+        np.ma.masked_invalid(shown),
+        norm=SymLogNorm(linthresh=span * 1e-3, vmin=-span, vmax=span),
+        cmap="RdBu",
+        shading="flat",
+    )
+    ax.set_facecolor("0.8")
+    bar = fig.colorbar(mesh, ax=ax)
+    bar.set_label(
+        "least robustness of the requirement in the cell\n(< 0: violated; same scale in every map)"
+    )
+    for i in range(A):
+        for j in range(W):
+            if c.robustness[i, j] == -np.inf:
+                ax.plot(j, i, marker="x", color="black", ms=8, mew=2)
+    ax.set_xticks(range(W), [f"{w:g}" for w in c.frequencies])
+    step = max(1, A // 12)
+    ax.set_yticks(range(0, A, step), [f"{a:.3g}" for a in c.amplitudes[::step]])
+    ax.set_xlabel("phi frequency w (rad/s)")
+    ax.set_ylabel("phi amplitude a (-)")
+    text = plan.spec.requirement or ""
+    text = text if len(text) <= 70 else text[:67] + "..."
+    ax.set_title(
+        f"{plan.base.name}, {controller}: robustness of {text}\n{scope}; x = diverged/failed",
+        fontsize=9,
     )
     return fig
 
@@ -216,9 +281,14 @@ def boundary_figure(bounds: dict[str, list[dict]], plan: Plan, amax: float) -> F
     ax.axhline(1.0, color="0.5", ls=":", lw=1)
     ax.set_xlabel("phi frequency w (rad/s)")
     ax.set_ylabel("largest amplitude a stabilised for all runs (-)")
+    rule = (
+        f"ultimate bound < {plan.spec.stable_bound:g}"
+        if plan.spec.requirement is None
+        else "the requirement holds"
+    )
     ax.set_title(
-        f"{plan.base.name}: stability boundary (stable = ultimate bound < "
-        f"{plan.spec.stable_bound:g} for every sample)\nopen ^ = stable up to the "
+        f"{plan.base.name}: stability boundary (stable = {rule} "
+        "for every sample)\nopen ^ = stable up to the "
         "largest amplitude on the grid; v at 0 = not even the smallest",
         fontsize=10,
     )
@@ -245,6 +315,10 @@ def write_figures(table: pa.Table, plan: Plan, out: Path) -> list[Path]:
         save_figure(fig, path, dpi=110, tight=False)
         written.append(path)
         bounds[controller] = boundary(c)
+        if c.robustness is not None:
+            path = out / f"robustness_{controller}.png"
+            save_figure(robustness_figure(c, controller, plan, scope, all_cells), path, dpi=110)
+            written.append(path)
     amax = float(np.max(table["phi_amplitude"].to_numpy(zero_copy_only=False)))
     path = out / "boundary.png"
     save_figure(boundary_figure(bounds, plan, amax), path, dpi=110, tight=False)

@@ -201,8 +201,21 @@ def make_plan(spec: SweepSpec, backend: str = "reference") -> Plan:
         max_nfev=spec.max_nfev,
         domination_L=L,
         replaces_phi=spec.replaces_phi,
+        requirement=_requirement(spec, base),
     )
     return Plan(spec, ref, base, settings, runs, columns_of(spec, base.N))
+
+
+def _requirement(spec: SweepSpec, base):
+    """The spec's requirement, its signals checked against every controller's closed loop."""
+    from ..requirements import loop_signal_names
+
+    req = spec.requirement_of(base.N)
+    if req is not None:
+        for controller in spec.controllers:
+            names = loop_signal_names(base.orders, [controller] * base.N)
+            req.check_signals(names, f"{spec.source}: requirement ({controller})")
+    return req
 
 
 #: settings that only decide how hard the integrator tries: a ``--retry-failed`` session may
@@ -236,6 +249,8 @@ def fingerprint(plan: Plan) -> str:
         "replaces_phi": s.replaces_phi,
         "axes": list(plan.axis_columns),
     }
+    if s.requirement is not None:  # sweeps without a formula keep their fingerprint
+        data["requirement"] = s.requirement.text
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -255,4 +270,6 @@ def identity(plan: Plan) -> str:
         "replaces_phi": s.replaces_phi,
         "axes": list(plan.axis_columns),
     }
+    if s.requirement is not None:
+        data["requirement"] = s.requirement.text
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]

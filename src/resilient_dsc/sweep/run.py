@@ -30,6 +30,7 @@ from typing import Any
 
 from ..control.gains import DominationGains, GainError, Gains, ProposedGains
 from ..errors import InputError
+from ..requirements import Requirement
 from ..scenarios.schema import Scenario
 from ..sim.batch import sine_sensitivity
 
@@ -54,7 +55,7 @@ class RunSettings:
 
     horizon: float
     output_step: float
-    stable_bound: float
+    stable_bound: float | None  #: None: only the requirement decides 'stable'
     backend: str
     solver: tuple[tuple[str, Any], ...]
     divergence_bound: float
@@ -67,6 +68,13 @@ class RunSettings:
     #: (controller, method) chosen once for the whole sweep when the spec names no method
     #: (:func:`choose_methods`), so that every task of a controller runs the same integrator
     methods: tuple[tuple[str, str], ...] = ()
+    #: the spec's STL requirement: 'stable' iff it holds; rows get a robustness column
+    requirement: Requirement | None = None
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The metric columns of this sweep's rows (``robustness`` with a requirement)."""
+        return METRICS + (("robustness",) if self.requirement is not None else ())
 
     def solver_for(self, controller: str) -> dict[str, Any]:
         """The solver keywords of ``controller``'s batches: the spec's, plus the method chosen
@@ -202,9 +210,17 @@ def aggregate(summary: list[dict]) -> dict[str, float | None]:
     }
 
 
-def classify(result_status: str, ultimate_bound: float, stable_bound: float) -> str:
-    """``stable`` / ``unstable`` / ``diverged`` / ``failed`` of a finished simulation."""
+def classify(
+    result_status: str,
+    ultimate_bound: float,
+    stable_bound: float | None,
+    robustness: float | None = None,
+) -> str:
+    """``stable`` / ``unstable`` / ``diverged`` / ``failed`` of a finished simulation; with a
+    requirement's ``robustness``: stable iff it is >= 0."""
     if result_status == "ok":
+        if robustness is not None:
+            return "stable" if robustness >= 0 else "unstable"
         return "stable" if ultimate_bound < stable_bound else "unstable"
     if result_status in ("diverged", "nonfinite"):
         return "diverged"
@@ -220,11 +236,13 @@ def base_row(point: RunPoint, controller: str) -> dict[str, Any]:
     }
 
 
-def failed_row(point: RunPoint, controller: str, message: str, wall_s: float = 0.0) -> dict:
+def failed_row(
+    point: RunPoint, controller: str, message: str, wall_s: float = 0.0, columns=METRICS
+) -> dict:
     """The row of a run that produced no result (exception, worker death)."""
     row = base_row(point, controller)
     row.update(status="failed", message=message, wall_s=wall_s)
-    row.update({m: None for m in METRICS})
+    row.update({m: None for m in columns})
     return row
 
 
@@ -244,14 +262,22 @@ def run_one(
             backend=settings.backend,
             divergence_bound=settings.divergence_bound,
             max_nfev=settings.max_nfev,
+            requirement=settings.requirement,
             **settings.solver_for(controller),
         )
         metrics = aggregate(result.summary())
     except Exception as exc:  # a failed run is data, never a crashed sweep
         return failed_row(
-            point, controller, f"{type(exc).__name__}: {exc}", time.perf_counter() - t0
+            point,
+            controller,
+            f"{type(exc).__name__}: {exc}",
+            time.perf_counter() - t0,
+            settings.columns,
         )
-    status = classify(result.status, metrics["ultimate_bound"], settings.stable_bound)
+    rho = None
+    if settings.requirement is not None:
+        rho = metrics["robustness"] = result.info["requirement"]["robustness"]
+    status = classify(result.status, metrics["ultimate_bound"], settings.stable_bound, rho)
     row = base_row(point, controller)
     row.update(status=status, message="" if result.ok else result.message)
     row.update({k: _finite_or_none(v) for k, v in metrics.items()})
@@ -311,19 +337,22 @@ def run_group(
     itself raises (it checks every variation first), the points run one by one through
     :func:`run_one`, which turns each problem into that run's ``failed`` row.
     """
+    from ..requirements import robustness_batch
     from ..sim.batch import simulate_batch
 
     t0 = time.perf_counter()
     try:
         scenario, variations = group_batch(base, points, controller, settings)
-        results = simulate_batch(
-            scenario,
-            variations,
+        common = dict(
             backend="compiled",
             workers=settings.threads,
             **batch_settings(settings),
             **settings.solver_for(controller),
         )
+        if settings.requirement is None:
+            results = simulate_batch(scenario, variations, **common)
+        else:  # metrics alone when the formula is made of the kernel's fragments
+            results = robustness_batch(scenario, variations, settings.requirement, **common)
     except Exception:  # the per-run path words each run's failure
         return [run_one(base, p, controller, settings) for p in points]
     wall = (time.perf_counter() - t0) / max(1, len(points))
@@ -384,8 +413,12 @@ def batch_row(
     try:
         metrics = aggregate(result["subsystems"])
     except Exception as exc:  # a failed run is data
-        return failed_row(point, controller, f"{type(exc).__name__}: {exc}", wall_s)
-    status = classify(result["status"], metrics["ultimate_bound"], settings.stable_bound)
+        msg = f"{type(exc).__name__}: {exc}"
+        return failed_row(point, controller, msg, wall_s, settings.columns)
+    rho = None
+    if settings.requirement is not None:
+        rho = metrics["robustness"] = float(result["robustness"])
+    status = classify(result["status"], metrics["ultimate_bound"], settings.stable_bound, rho)
     row = base_row(point, controller)
     row.update(status=status, message="" if result["status"] == "ok" else result["message"])
     row.update({k: _finite_or_none(v) for k, v in metrics.items()})

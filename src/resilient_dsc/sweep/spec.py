@@ -7,6 +7,7 @@ A spec names a scenario, the controllers to compare, run settings, a full-factor
     controllers = ["proposed", "nonadaptive", "domination"]
     horizon = 20.0
     stable_bound = 0.05
+    # requirement = "eventually[0:10](always(abs(x1_1) < 0.05))"   # optional STL formula
     [grid]
     phi_amplitude = {start = 0.0, stop = 0.95, num = 20}
     phi_frequency = {values = [0.5, 1.0, 2.0, 5.0, 10.0, 20.0]}
@@ -21,6 +22,11 @@ replace every phi_i(t) by ``1 + a sin(w t + p_i)``; ``phi_phase`` is p_i (one va
 every subsystem on the grid, one independent draw per subsystem in ``[random]``);
 ``x0_scale`` multiplies every x_i(0); ``gain.<field>`` sets a controller gain of every
 subsystem (``gain.alpha[2]``: one entry of a vector gain, 1-based).
+
+``requirement``: an STL formula (docs/requirements.md); a run is then ``stable`` iff it
+holds (robustness >= 0; with ``stable_bound`` too: their conjunction), the results table
+gets a ``robustness`` column and the maps are coloured by it. Without it, a run is
+``stable`` iff ultimate_bound < ``stable_bound`` (then required).
 
 The file is data: it is read with :mod:`tomllib`, every field is checked, nothing is
 evaluated. Every problem raises :class:`~resilient_dsc.errors.InputError` reading
@@ -68,6 +74,7 @@ _TOP_KEYS = {
     "horizon",
     "output_step",
     "stable_bound",
+    "requirement",
     "grid",
     "random",
     "backend",
@@ -110,7 +117,7 @@ class SweepSpec:
     scenario: str  #: shipped name or path of a scenario ``.toml``
     controllers: tuple[str, ...]
     horizon: float | None  #: None: the scenario's horizon
-    stable_bound: float  #: 'stable' = finished and max ultimate bound < this
+    stable_bound: float | None  #: 'stable' = finished and max ultimate bound < this
     grid: tuple[GridAxis, ...] = ()
     random: tuple[RandomAxis, ...] = ()
     samples: int = 1  #: Monte Carlo draws per grid point (1 when no ``[random]``)
@@ -122,6 +129,16 @@ class SweepSpec:
     max_nfev: int | None = None
     batch_size: int | None = None  #: (run, controller) pairs per task; None: automatic
     source: str = "<dict>"
+    requirement: str | None = None  #: an STL formula: 'stable' = it holds (and stable_bound)
+
+    def requirement_of(self, N: int):
+        """The :class:`~resilient_dsc.requirements.Requirement` of the spec (None: no formula;
+        the stable_bound rule keeps its own code path)."""
+        from ..requirements import combine, parse_requirement, shorthand
+
+        if self.requirement is None:
+            return None
+        return combine(parse_requirement(self.requirement), shorthand(N, self.stable_bound))
 
     @property
     def axis_names(self) -> tuple[str, ...]:
@@ -207,9 +224,14 @@ def spec_from_dict(
         output_step = positive_field(output_step, "output_step", fail)
         if horizon is not None and output_step > horizon:
             fail("output_step", f"must be <= horizon = {horizon}, got {output_step}")
-    if "stable_bound" not in data:
+    from ..requirements import formula_field
+
+    requirement = formula_field(data.get("requirement"), "requirement", fail)
+    if "stable_bound" not in data and requirement is None:
         fail("stable_bound", "missing: a run is 'stable' if ultimate_bound < stable_bound")
-    stable_bound = positive_field(data["stable_bound"], "stable_bound", fail)
+    stable_bound = data.get("stable_bound")
+    if stable_bound is not None:
+        stable_bound = positive_field(stable_bound, "stable_bound", fail)
     backend = data.get("backend", "auto")
     if backend not in BACKEND_CHOICES:
         fail("backend", f"must be one of {', '.join(BACKEND_CHOICES)}, got {backend!r}")
@@ -283,6 +305,7 @@ def spec_from_dict(
         max_nfev=max_nfev,
         batch_size=batch_size,
         source=source,
+        requirement=requirement,
     )
     if spec.n_runs > MAX_RUNS:
         fail("grid", f"{spec.n_runs} runs exceed the limit of {MAX_RUNS}; split the sweep")

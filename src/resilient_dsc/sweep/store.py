@@ -35,8 +35,9 @@ META = "sweep.json"
 _PART = re.compile(r"^part-(\d+)\.parquet$")
 
 
-def results_schema(axis_columns) -> pa.Schema:
-    """Column types of the results table (one row per run and controller)."""
+def results_schema(axis_columns, metrics=METRICS) -> pa.Schema:
+    """Column types of the results table (one row per run and controller); ``metrics``: the
+    metric columns (:attr:`~resilient_dsc.sweep.run.RunSettings.columns`)."""
     fields = [
         pa.field("run_id", pa.string(), nullable=False),
         pa.field("controller", pa.string(), nullable=False),
@@ -44,7 +45,7 @@ def results_schema(axis_columns) -> pa.Schema:
         *[pa.field(c, pa.float64()) for c in axis_columns],
         pa.field("status", pa.string(), nullable=False),
         pa.field("message", pa.string()),
-        *[pa.field(m, pa.float64()) for m in METRICS],
+        *[pa.field(m, pa.float64()) for m in metrics],
         pa.field("wall_s", pa.float64()),
     ]
     return pa.schema(fields)

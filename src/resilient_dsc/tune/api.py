@@ -16,7 +16,7 @@ from ..errors import InputError
 from ..sweep.execute import open_client
 from ..sweep.run import load_base
 from . import study as st
-from .evaluate import make_setup, run_jobs
+from .evaluate import make_setup, run_jobs, with_requirement
 from .objective import constraints, objectives, summarize
 from .space import base_gains, check_space, distributions, gain_table, gains_of, own_params
 from .spec import TuneSpec, load_tune_spec, tune_spec_from_dict
@@ -99,6 +99,7 @@ def tune(
     out = Path(out)
     setup = make_setup(spec.scenario, spec.controller, 1.0, spec.stable_bound, spec.solver.kwargs())
     scenario = load_base(setup.ref)
+    setup = with_requirement(setup, spec.requirement(scenario.N), spec.source)  # stl, if any
     horizon = spec.horizon if spec.horizon is not None else scenario.horizon
     setup = replace(setup, horizon=float(horizon))
     base = base_gains(spec, scenario)

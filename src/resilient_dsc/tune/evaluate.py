@@ -5,13 +5,22 @@ Without a Dask client every job of a call goes into **one** :func:`simulate_batc
 all cores; with a client each job is one task (``simulate_batch(..., workers=1)``: one Numba
 thread per single-threaded worker), gathered in submission order. Either way the rows come
 back in job order and are the same numbers (each run is integrated on its own).
+
+With a :class:`~resilient_dsc.requirements.Requirement` in the setup every row also carries
+the run's ``robustness`` and its ``status`` is the requirement's verdict: ``stable`` iff the run
+finished with robustness >= 0 (``unstable``: finished, robustness < 0); the runs go through
+:func:`~resilient_dsc.requirements.robustness_batch` (metrics only when the formula is made of
+the batch kernel's fragments, trajectories otherwise). Without one, nothing changes.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from ..errors import InputError
+from ..requirements import Requirement
 from ..sweep.plan import scenario_ref
 from ..sweep.run import ScenarioRef, load_base
 from .objective import run_metrics
@@ -28,22 +37,64 @@ class RunSetup:
     horizon: float
     stable_bound: float
     solver: tuple[tuple[str, object], ...]  #: simulate_batch keyword arguments
+    requirement: Requirement | None = None  #: the verdict of every run (None: stable_bound)
 
 
-def make_setup(label: str, controller: str, horizon: float, stable_bound: float, solver: dict):
+def make_setup(
+    label: str,
+    controller: str,
+    horizon: float,
+    stable_bound: float | None,
+    solver: dict,
+    requirement: Requirement | None = None,
+):
+    """The setup; ``stable_bound`` None (a requirement only): no ultimate-bound label. A
+    requirement's signals are checked against the scenario's closed loop here (InputError),
+    before any run."""
+    ref = scenario_ref(label)
+    if requirement is not None:
+        check_requirement(requirement, load_base(ref), controller)
     return RunSetup(
-        scenario_ref(label),
+        ref,
         controller,
         float(horizon),
-        float(stable_bound),
+        math.inf if stable_bound is None else float(stable_bound),
         tuple(sorted(solver.items())),
+        requirement,
     )
+
+
+def check_requirement(requirement: Requirement, scenario, controller: str | None) -> None:
+    """InputError naming a signal of the formula that this closed loop does not have."""
+    from ..requirements import loop_signal_names
+
+    kinds = [controller or s.controller.kind for s in scenario.subsystems]
+    requirement.check_signals(loop_signal_names(scenario.orders, kinds), "requirement")
+
+
+def with_requirement(setup: RunSetup, requirement: Requirement | None, source: str) -> RunSetup:
+    """``setup`` judging every run by ``requirement`` (checked against the closed loop; an
+    unknown signal is an InputError naming ``source``); None: ``setup`` as it is."""
+    from dataclasses import replace
+
+    if requirement is None:
+        return setup
+    try:
+        check_requirement(requirement, load_base(setup.ref), setup.controller)
+    except InputError as exc:
+        raise InputError(f"{source}: {exc}") from None
+    return replace(setup, requirement=requirement)
 
 
 def _rows(setup: RunSetup, runs: list[dict]) -> list[dict]:
     out = []
     for r in runs:
         row = run_metrics(r, setup.horizon, setup.stable_bound)
+        if setup.requirement is not None:
+            rho = float(r["robustness"])
+            row["robustness"] = rho
+            if row["status"] in ("stable", "unstable"):
+                row["status"] = "stable" if rho >= 0 else "unstable"
         row["nfev"] = r["stats"]["nfev"]
         row["message"] = "" if r["status"] == "ok" else r["message"]
         out.append(row)
@@ -57,17 +108,16 @@ def _variations(job: Job) -> list[dict]:
 
 def run_jobs_local(setup: RunSetup, jobs: Sequence[Job], workers: int | None = None):
     """Every job's rows, all runs in one compiled batch (``workers`` threads)."""
+    from ..requirements import robustness_batch
     from ..sim.batch import simulate_batch
 
     flat = [v for job in jobs for v in _variations(job)]
-    runs = simulate_batch(
-        load_base(setup.ref),
-        flat,
-        controller=setup.controller,
-        horizon=setup.horizon,
-        workers=workers,
-        **dict(setup.solver),
-    )
+    common = dict(controller=setup.controller, horizon=setup.horizon, workers=workers)
+    base = load_base(setup.ref)
+    if setup.requirement is None:
+        runs = simulate_batch(base, flat, **common, **dict(setup.solver))
+    else:
+        runs = robustness_batch(base, flat, setup.requirement, **common, **dict(setup.solver))
     rows = _rows(setup, runs)
     out, k = [], 0
     for job in jobs:

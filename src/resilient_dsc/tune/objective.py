@@ -12,6 +12,12 @@ Constraints (Optuna convention, feasible when <= 0):
   ``log10(worst ultimate bound / stable_bound)`` (negative);
 * effort (optional ``max_abs_u``): ``log10(worst peak |u| / max_abs_u)``.
 
+With an STL formula (``[constraints] stl``) a row carries the run's ``robustness`` rho and
+its status is the formula's verdict (``stable`` iff finished with rho >= 0, see
+:mod:`resilient_dsc.tune.evaluate`); the constraints are then one value, ``n_unfinished``
+when some run did not finish, else ``-min rho`` over the training runs: feasible iff the
+robustness is >= 0 on every training profile (``max_abs_u``, if given, is in the formula).
+
 Runs that did not finish (diverged, non-finite, integrator failure, max_nfev) have no
 metric; objectives use :data:`PENALTY` for them, which only matters for infeasible trials.
 """
@@ -92,6 +98,11 @@ def objectives(rows: list[dict], spec: TuneSpec) -> list[float]:
 
 def constraints(rows: list[dict], spec: TuneSpec) -> list[float]:
     """Constraint values, feasible when every one is <= 0 (see module docstring)."""
+    if rows and "robustness" in rows[0]:
+        unfinished = sum(r["status"] not in ("stable", "unstable") for r in rows)
+        if unfinished:
+            return [float(unfinished)]
+        return [-min(float(r["robustness"]) for r in rows)]
     bad = sum(r["status"] != "stable" for r in rows)
     if bad:
         stab = float(bad)

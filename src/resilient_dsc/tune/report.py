@@ -26,7 +26,7 @@ from .validate import (
     table_row,
     theorem_summary,
 )
-from .verdict import verdict
+from .verdict import constraint_text, verdict
 
 _TRIAL_KEYS = ("objective", "constraints", "own_gains", "requeued_from", "retry_of")
 MAX_PARETO = 8  #: Pareto points validated (spread along the front)
@@ -241,9 +241,10 @@ def _targets(spec: TuneSpec, rows: dict[str, list[dict]]) -> dict:
     if t["worst_max_abs_u"] and o["worst_max_abs_u"]:
         ratio = o["worst_max_abs_u"] / t["worst_max_abs_u"]
     ub = t["worst_ultimate_bound"]
+    sb = math.inf if spec.stable_bound is None else spec.stable_bound  # None: STL only
     return {
         "zero_not_stable": t["not_stable"] == 0,
-        "worst_ultimate_bound_below_stable_bound": ub is not None and ub <= spec.stable_bound,
+        "worst_ultimate_bound_below_stable_bound": ub is not None and ub <= sb,
         "peak_u_reduction_vs_own": ratio,
         "peak_u_reduction_at_least_5x": ratio is not None and ratio >= 5.0,
     }
@@ -304,10 +305,7 @@ def markdown(spec: TuneSpec, r: dict) -> str:
         "",
         f"Scenario `{spec.scenario}`, controller `{spec.controller}`, sampler `{spec.sampler}` "
         f"(batch {spec.batch}), objective {', '.join(r['objectives'])} with risk "
-        f"`{r['risk']}`, constraints: every training run stable (ultimate bound < "
-        f"{spec.stable_bound:g})"
-        + (f", peak |u| <= {spec.max_abs_u:g}" if spec.max_abs_u else "")
-        + ".",
+        f"`{r['risk']}`, constraints: {constraint_text(spec)}.",
         "",
         f"Trials: {r['trials']['counted']} of {r['trials']['target']} "
         f"({r['trials']['feasible']} feasible, {r['trials']['failed']} failed); "
@@ -366,7 +364,7 @@ def markdown(spec: TuneSpec, r: dict) -> str:
             lines += [
                 "Targets: 0 runs not stable: "
                 f"{'yes' if t['zero_not_stable'] else 'no'}; worst ultimate bound <= "
-                f"{spec.stable_bound:g}: "
+                f"{_g(spec.stable_bound)}: "
                 f"{'yes' if t['worst_ultimate_bound_below_stable_bound'] else 'no'}; worst peak "
                 f"abs(u) {_g(t['peak_u_reduction_vs_own'], 3)}x lower than the scenario's own "
                 "gains.",

@@ -22,6 +22,7 @@ objective and its risk measure, the constraints and a held-out ``[validation]`` 
     risk = "worst"
     [constraints]
     stable_bound = 0.05
+    # stl = "eventually[0:5](always(abs(x1_1) < 0.02))"   # optional STL formula
     [validation]
     samples = 200
     seed = 1000
@@ -154,7 +155,7 @@ class TuneSpec:
     pareto: bool  #: multi-objective: one objective per metric (a Pareto front)
     risk: str  #: "worst" | "mean" | "cvar"
     cvar_alpha: float | None
-    stable_bound: float
+    stable_bound: float | None  #: None: only the STL formula ``stl`` constrains
     max_abs_u: float | None
     validation_samples: int
     validation_seed: int
@@ -165,6 +166,16 @@ class TuneSpec:
     validation_solver: Solver = Solver()
     falsify: FalsifyLoop | None = None  #: close the loop with the falsifier (None: off)
     source: str = "<dict>"
+    stl: str | None = None  #: [constraints] stl: an STL formula every training run must meet
+
+    def requirement(self, N: int):
+        """The :class:`~resilient_dsc.requirements.Requirement` of the constraints when an STL
+        formula is given (conjoined with the shorthands given); None: the shorthands alone."""
+        from ..requirements import combine, parse_requirement, shorthand
+
+        if self.stl is None:
+            return None
+        return combine(parse_requirement(self.stl), shorthand(N, self.stable_bound, self.max_abs_u))
 
     @property
     def risk_label(self) -> str:
@@ -189,6 +200,8 @@ class TuneSpec:
         ):
             data.pop(key)
         data.pop("source")
+        if data["stl"] is None:  # specs without a formula keep their fingerprint
+            data.pop("stl")
         text = json.dumps(data, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -224,7 +237,7 @@ def tune_spec_from_dict(
     free, per_subsystem = _free(data.get("free"), controller, fail)
     axes, samples, training_seed = _uncertainty(data.get("uncertainty"), seed, source, fail)
     minimize, pareto, risk, alpha = _objective(data.get("objective"), fail)
-    stable_bound, max_abs_u = _constraints(data.get("constraints"), fail)
+    stable_bound, max_abs_u, stl = _constraints(data.get("constraints"), fail)
     v_samples, v_seed, v_suggest, v_solver = _validation(
         data.get("validation", {}), training_seed, fail
     )
@@ -258,6 +271,7 @@ def tune_spec_from_dict(
         solver=solver,
         validation_solver=v_solver,
         falsify=_falsify_loop(data.get("falsify"), batch, fail),
+        stl=stl,
         source=source,
     )
 
@@ -436,17 +450,26 @@ def _objective(value, fail):
 
 
 def _constraints(value, fail):
+    """``(stable_bound, max_abs_u, stl)``: ``stable_bound`` or an STL formula ``stl`` (or both,
+    then their conjunction), optional ``max_abs_u``."""
+    from ..requirements import formula_field
+
     table = _table(value, "constraints", fail, "stable_bound = 0.05, optional max_abs_u")
-    extra = sorted(set(table) - {"stable_bound", "max_abs_u"})
+    extra = sorted(set(table) - {"stable_bound", "max_abs_u", "stl"})
     if extra:
-        fail(f"constraints.{extra[0]}", "unknown key (known: stable_bound, max_abs_u)")
-    if "stable_bound" not in table:
-        fail("constraints.stable_bound", "missing: every training run must end below it")
-    sb = positive_field(table["stable_bound"], "constraints.stable_bound", fail)
+        fail(f"constraints.{extra[0]}", "unknown key (known: stable_bound, max_abs_u, stl)")
+    stl = formula_field(table.get("stl"), "constraints.stl", fail)
+    if "stable_bound" not in table and stl is None:
+        fail(
+            "constraints.stable_bound",
+            "missing: every training run must end below it (or give an STL formula, stl)",
+        )
+    sb = table.get("stable_bound")
+    sb = None if sb is None else positive_field(sb, "constraints.stable_bound", fail)
     mu = table.get("max_abs_u")
     if mu is not None:
         mu = positive_field(mu, "constraints.max_abs_u", fail)
-    return sb, mu
+    return sb, mu, stl
 
 
 def _validation(value, training_seed: int, fail):

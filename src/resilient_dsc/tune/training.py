@@ -22,7 +22,7 @@ def draws(spec: TuneSpec, N: int, *, samples: int, seed: int) -> list[dict[str, 
         scenario=spec.scenario,
         controllers=(spec.controller,),
         horizon=spec.horizon,
-        stable_bound=spec.stable_bound,
+        stable_bound=1.0 if spec.stable_bound is None else spec.stable_bound,  # unused by draws
         random=spec.axes,
         samples=samples,
         seed=seed,

@@ -7,6 +7,10 @@ The held-out profiles are independent draws of the uncertainty distribution that
 no choice, so with k failures in n runs the failure probability p over that distribution is
 below ``beta.ppf(0.95, k + 1, n - k)`` with 95% confidence (1 when k = n; for k = 0 this is
 1 - 0.05^(1/n), about 3/n).
+
+With an STL formula (``[constraints] stl``) the rows carry the run's ``robustness`` and a run
+fails iff it did not finish or its robustness is < 0: the verdict and the bound then use the
+same formula as the training constraint (:mod:`resilient_dsc.requirements`).
 """
 
 from __future__ import annotations
@@ -17,10 +21,12 @@ CONFIDENCE = 0.95
 TARGET = 0.01  #: the failure rate the runs-needed figure aims under
 
 
-def failures(rows: list[dict], stable_bound: float, max_abs_u: float | None) -> int:
+def failures(rows: list[dict], stable_bound: float | None, max_abs_u: float | None) -> int:
     """Held-out runs that break a constraint."""
 
     def bad(r: dict) -> bool:
+        if "robustness" in r:  # the formula's verdict
+            return r["status"] not in ("stable", "unstable") or float(r["robustness"]) < 0
         if r["status"] != "stable":
             return True
         return max_abs_u is not None and float(r["max_abs_u"]) > max_abs_u
@@ -50,7 +56,7 @@ def runs_needed(k: int, target: float = TARGET, confidence: float = CONFIDENCE) 
     return n
 
 
-def verdict(rows: list[dict], stable_bound: float, max_abs_u: float | None) -> dict:
+def verdict(rows: list[dict], stable_bound: float | None, max_abs_u: float | None) -> dict:
     """JSON-ready: runs, failures, the bound, the runs needed, passed (no failure)."""
     n, k = len(rows), failures(rows, stable_bound, max_abs_u)
     return {
@@ -62,3 +68,15 @@ def verdict(rows: list[dict], stable_bound: float, max_abs_u: float | None) -> d
         "target": TARGET,
         "runs_needed_for_target": runs_needed(k),
     }
+
+
+def constraint_text(spec) -> str:
+    """The constraints of a tune spec in words (report.md)."""
+    if spec.stl is not None:
+        extra = [f"ultimate bound < {spec.stable_bound:g}"] if spec.stable_bound else []
+        extra += [f"peak |u| <= {spec.max_abs_u:g}"] if spec.max_abs_u else []
+        tail = f" and {', '.join(extra)}" if extra else ""
+        return f"every training run meets the STL formula `{spec.stl}` (robustness >= 0){tail}"
+    return f"every training run stable (ultimate bound < {spec.stable_bound:g})" + (
+        f", peak |u| <= {spec.max_abs_u:g}" if spec.max_abs_u else ""
+    )
