@@ -12,6 +12,7 @@ from .design import DesignReport, check
 from .export_fmu import export_fmu
 from .falsify import FalsifyResult, falsify
 from .front import simulate
+from .requirements import Requirement, parse_requirement, robustness_batch
 from .robust_tune import tune
 from .scenarios import Scenario, ScenarioError, list_scenarios, load_scenario
 from .scenarios.ring import pendulum_ring
@@ -28,6 +29,7 @@ __all__ = [
     "DominationGains",
     "FalsifyResult",
     "ProposedGains",
+    "Requirement",
     "Scenario",
     "ScenarioError",
     "SimulationFailed",
@@ -41,7 +43,9 @@ __all__ = [
     "falsify",
     "list_scenarios",
     "load_scenario",
+    "parse_requirement",
     "pendulum_ring",
+    "robustness_batch",
     "simulate",
     "simulate_batch",
     "sweep",

@@ -294,7 +294,7 @@ def _requirement(args: argparse.Namespace, scenario):
     try:
         req = parse_requirement(args.requirement)
     except InputError as exc:
-        raise InputError(f"--requirement: {exc}") from None
+        raise InputError(f"--requirement: {str(exc).removeprefix('requirement: ')}") from None
     kinds = [args.controller or s.controller.kind for s in scenario.subsystems]
     return req.check_for(loop_signal_names(scenario.orders, kinds), "--requirement")
 
