@@ -190,9 +190,12 @@ def _g(v, digits: int = 4) -> str:
 def markdown(spec: FalsifySpec, r: dict) -> str:
     """report.md: setup, verdict, worst profile, reproduction, files."""
     if r["violation_rule"]["formula"] is not None:
-        rule = f"robustness >= 0 of the STL formula `{r['violation_rule']['formula']}`"
+        rule = (
+            f"every run meets the STL formula `{r['violation_rule']['formula']}` (robustness "
+            ">= 0; the measure is minus the robustness)"
+        )
     else:
-        rule = f"ultimate bound < {spec.violation.stable_bound:g}" + (
+        rule = f"every run ends with ultimate bound < {spec.violation.stable_bound:g}" + (
             f" and peak |u| <= {spec.violation.max_abs_u:g}" if spec.violation.max_abs_u else ""
         )
     box = ", ".join(
@@ -204,7 +207,7 @@ def markdown(spec: FalsifySpec, r: dict) -> str:
         f"Scenario `{spec.scenario}`, controller {r['controller']}, sampler `{spec.sampler}` "
         f"(batch {spec.batch}, {r['restarts_used']} restart(s)), horizon {r['horizon']:g} s.",
         "",
-        f"Requirement: every run ends with {rule}. Box searched: {box}.",
+        f"Requirement: {rule}. Box searched: {box}.",
         "",
         f"Trials: {r['trials']['counted']} of {r['trials']['target']} "
         f"({r['trials']['violating']} violating, {r['trials']['errors']} errors); "
@@ -243,7 +246,13 @@ def markdown(spec: FalsifySpec, r: dict) -> str:
         if rep:
             lines += [
                 f"`resilient-dsc run worst.toml`: status {rep['status']}, ultimate bound "
-                f"{_g(rep['ultimate_bound'])} (search: {_g(rep['search_ultimate_bound'])}); "
+                f"{_g(rep['ultimate_bound'])} (search: {_g(rep['search_ultimate_bound'])})"
+                + (
+                    f", robustness {_g(rep['robustness'])} (search: {_g(rep['search_robustness'])})"
+                    if "robustness" in rep
+                    else ""
+                )
+                + "; "
                 f"reproduces: {'yes' if rep['agrees'] else 'no'}.",
                 "",
             ]
