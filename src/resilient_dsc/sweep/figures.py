@@ -68,9 +68,11 @@ def cells(table: pa.Table, controller: str) -> Cells:
     for r in range(len(st)):
         i, j = ia[r], iw[r]
         count[i, j] += 1
-        if rho is not None:  # an unfinished (null) run counts as -inf
-            v = rho_rows[r] if st[r] in ("stable", "unstable") else None
-            rho[i, j] = min(rho[i, j], -np.inf if v is None else v)
+        if rho is not None:  # unfinished: -inf; a null of a finished run is +-inf by status
+            v = rho_rows[r] if st[r] in ("stable", "unstable") else -np.inf
+            if v is None:
+                v = np.inf if st[r] == "stable" else -np.inf
+            rho[i, j] = min(rho[i, j], v)
         if status[i, j] == "" or _RANK[st[r]] > _RANK[status[i, j]]:
             status[i, j] = st[r]
         if st[r] in ("stable", "unstable") and ub[r] is not None:
