@@ -85,7 +85,7 @@ def main(args: argparse.Namespace) -> int:
                 f"violated ({fr['violating_trials']} trials), worst bound "
                 f"{_g(fr['worst_ultimate_bound'])}"
                 if fr["violated"]
-                else f"nothing found, margin {_g(fr['margin'])} decades"
+                else f"nothing found, margin {_g(fr['margin'])} {fr.get('margin_units', 'decades')}"
             )
             print(f"  falsify round {fr['round']} (trial #{fr['trial']}): {found}")
     v = r.get("verdict")

@@ -88,6 +88,7 @@ def close_loop(
             "violating_trials": res.report["trials"]["violating"],
             "first_violation": res.first_violation,
             "margin": res.margin,
+            "margin_units": res.report.get("margin_units", "decades"),
             "worst": None if res.worst is None else res.worst["params"],
             "worst_ultimate_bound": None
             if res.worst is None

@@ -327,7 +327,7 @@ def markdown(spec: TuneSpec, r: dict) -> str:
             f"violating, worst ultimate bound {_g(fr['worst_ultimate_bound'])}); "
             f"{len(fr.get('added', []))} profile(s) added"
             if fr["violated"]
-            else f"nothing found, margin {_g(fr['margin'])} decades"
+            else f"nothing found, margin {_g(fr['margin'])} {fr.get('margin_units', 'decades')}"
         )
         lines += [
             f"Falsify round {fr['round']} (`{fr['folder']}`, gains of trial #{fr['trial']} of "
