@@ -12,6 +12,7 @@ from pathlib import Path
 
 from .errors import InputError
 from .realloop.simulate import effective_spec, run_realloop
+from .requirements import Requirement, as_requirement, with_requirement
 from .scenarios import Scenario
 from .sim.result import SimulationResult
 from .sim.simulate import BACKENDS, cached_scenario, run_loop, run_settings
@@ -36,6 +37,7 @@ def simulate(
     noise: dict | None = None,
     signals: list[str] | None = None,
     progress=None,
+    requirement: str | Requirement | None = None,
 ) -> SimulationResult:
     """Run the closed loop of ``scenario`` and return its result (never raises on divergence).
 
@@ -83,6 +85,11 @@ def simulate(
         (:mod:`resilient_dsc.sim.progress`); a callable ``progress(t, t_end, nfev)`` is called
         as the run advances.
 
+    requirement : str or Requirement, optional
+        An STL formula over the run's signals (docs/requirements.md): its robustness goes to
+        ``result.info["requirement"]`` (``formula``, ``robustness``, ``satisfied``); with
+        ``signals`` the formula's signals are stored too.
+
     Returns
     -------
     SimulationResult
@@ -90,6 +97,7 @@ def simulate(
     """
     if not isinstance(scenario, Scenario):
         scenario = cached_scenario(scenario)
+    requirement = None if requirement is None else as_requirement(requirement)  # parse first
     if backend is not None and backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     devices = dict(sample_period=sample_period, u_max=u_max, quantum=quantum, noise=noise)
@@ -114,8 +122,11 @@ def simulate(
     )
     if spec is not None:
         # backend unset: the real loop's own default (realloop decides what it can compile)
-        return run_realloop(scenario, spec, t_grid, opts, controller=controller, backend=backend)
-    return run_loop(
+        run = run_realloop(scenario, spec, t_grid, opts, controller=controller, backend=backend)
+        return _judged(run, requirement)
+    if requirement is not None and signals is not None:
+        signals = [*signals, *requirement.signals]
+    run = run_loop(
         scenario,
         t_grid,
         opts,
@@ -125,3 +136,11 @@ def simulate(
         signals=signals,
         progress=progress,
     )
+    return _judged(run, requirement)
+
+
+def _judged(result: SimulationResult, requirement) -> SimulationResult:
+    """``result`` with the robustness of ``requirement`` in its info (None: as it is)."""
+    if requirement is None:
+        return result
+    return with_requirement(result, requirement)
