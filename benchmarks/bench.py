@@ -18,7 +18,7 @@ Rows:
   error, not the tolerance). A ratio is marked "equal or better accuracy" only when our error
   is not larger (to 6 significant digits).
 * **batch**: ``simulate_batch`` of 1,000 Example 2 ``x0_scale`` variations, runs per second.
-* **sweep**: ``resilient_dsc.sweep.sweep`` of the grid and draws of
+* **sweep**: ``resilient_dsc.sweeps.sweep`` of the grid and draws of
   ``sweeps/example2_phi.toml`` at the batch row's settings (proposed controller, RK45 rtol
   1e-6: 1,200 simulations) on 2 workers, the rate the sweep itself reports (``sweep.json``),
   and its share of the batch rate.
@@ -230,7 +230,7 @@ def sweep_row(batch_rate: float | None, method: str = "RK45") -> dict:
 
         import tomlkit
 
-        from resilient_dsc.sweep import sweep
+        from resilient_dsc.sweeps import sweep
     except ImportError as exc:  # pragma: no cover - the sweep extra
         return {"what": what, "kind": "note", "note": f"not available: {exc}"}
     spec = tomllib.loads((ROOT / "sweeps" / "example2_phi.toml").read_text())

@@ -56,7 +56,7 @@ SPEC = {
 
 def per_run_task(ref, settings, units):
     """The sweep task before the batch kernel: every unit through ``simulate``."""
-    from resilient_dsc.sweep.run import load_base, run_one
+    from resilient_dsc.sweeps.run import load_base, run_one
 
     base = load_base(ref)
     return [run_one(base, p, c, settings) for p, c in units]
@@ -65,8 +65,8 @@ def per_run_task(ref, settings, units):
 def batch_rate(spec, workers: int) -> tuple[float, float, dict]:
     """Simulations per wall second and per CPU second of ``simulate_batch``; bounds by key."""
     from resilient_dsc.sim.batch import simulate_batch
-    from resilient_dsc.sweep.plan import make_plan
-    from resilient_dsc.sweep.run import controller_gains, gain_overrides, variation_of
+    from resilient_dsc.sweeps.plan import make_plan
+    from resilient_dsc.sweeps.run import controller_gains, gain_overrides, variation_of
 
     plan = make_plan(spec)
     st = replace(plan.settings, backend="compiled")
@@ -100,8 +100,8 @@ def cpu_seconds(client) -> float:
 
 def sweep_rate(spec, client, task_fn=None) -> tuple[float, float, dict, dict]:
     """Sweep rate as the sweep reports it, simulations per CPU second (driver + workers)."""
-    from resilient_dsc.sweep import sweep
-    from resilient_dsc.sweep.store import read_meta
+    from resilient_dsc.sweeps import sweep
+    from resilient_dsc.sweeps.store import read_meta
 
     with tempfile.TemporaryDirectory() as tmp:
         kw = {"task_fn": task_fn} if task_fn is not None else {}
@@ -121,7 +121,7 @@ def sweep_rate(spec, client, task_fn=None) -> tuple[float, float, dict, dict]:
 
 
 def main() -> None:
-    from resilient_dsc.sweep.spec import spec_from_dict
+    from resilient_dsc.sweeps.spec import spec_from_dict
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -130,7 +130,7 @@ def main() -> None:
     args = ap.parse_args()
     spec = spec_from_dict(SPEC, source="bench")
     n = spec.n_runs * len(spec.controllers)
-    from resilient_dsc.sweep.execute import local_cluster
+    from resilient_dsc.sweeps.execute import local_cluster
 
     batch_rate(replace(spec, samples=1), args.workers)  # load the kernel in this process
     best = None

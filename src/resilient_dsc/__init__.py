@@ -7,10 +7,10 @@ Public API::
     result.summary(); result.to_csv("out/trajectory.csv")
 """
 
+from ._version import __version__
 from .control import DominationGains, ProposedGains
-from .design import DesignReport, check
-from .export_fmu import export_fmu
-from .falsify import FalsifyResult, falsify
+from .falsification import FalsifyResult, falsify
+from .fmi import export_fmu
 from .front import simulate
 from .requirements import Requirement, parse_requirement, robustness_batch
 from .robust_tune import tune
@@ -18,12 +18,11 @@ from .scenarios import Scenario, ScenarioError, list_scenarios, load_scenario
 from .scenarios.ring import pendulum_ring
 from .sim import SimulationFailed, SimulationResult, choose_domination_L
 from .sim.batch import batch_method, simulate_batch
-from .sweep import sweep
-from .tune import TuneResult
+from .sweeps import sweep
+from .theory import DesignReport, check
+from .tuning import TuneResult
 from .warm import warm_engine
 from .workflow import DesignResult, design
-
-__version__ = "0.1.0"
 
 __all__ = [
     "DesignReport",

@@ -1,12 +1,12 @@
-"""``tune`` with its loop closed: the gain search of :mod:`.tune` with the falsifier of
-:mod:`.falsify` between rounds (a ``[falsify]`` table). A layer above both, so ``tune`` never
+"""``tune`` with its loop closed: the gain search of :mod:`.tuning` with the falsifier of
+:mod:`.falsification` between rounds (a ``[falsify]`` table). A layer above both, so ``tune`` never
 imports the package that imports it."""
 
 from __future__ import annotations
 
-from .falsify.rounds import falsify_round
-from .tune.api import TuneResult
-from .tune.api import tune as _tune
+from .falsification.rounds import falsify_round
+from .tuning.api import TuneResult
+from .tuning.api import tune as _tune
 
 
 def tune(spec, *, out, **options) -> TuneResult:

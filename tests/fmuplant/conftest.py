@@ -16,8 +16,8 @@ DATA = Path(__file__).parent / "data"
 @pytest.fixture(scope="session")
 def ex2_dir(tmp_path_factory) -> Path:
     """A folder with example2_plant.fmu and example2_fmu.toml (its [plant] scenario)."""
-    from resilient_dsc.export_fmu import export_fmu
-    from resilient_dsc.export_fmu.package import find_compiler
+    from resilient_dsc.fmi import export_fmu
+    from resilient_dsc.fmi.package import find_compiler
 
     if find_compiler() is None:
         pytest.skip("no C compiler")

@@ -194,10 +194,10 @@ def test_every_output_writer_goes_through_the_atomic_rename(tmp_path, monkeypatc
     figures of sweeps/tune/the real-loop study: a failure at the final rename leaves the
     previous file as it was (and no temporary file)."""
     import resilient_dsc._atomic as atomic
-    from resilient_dsc.design.toml_writer import write_scenario
     from resilient_dsc.export_c import export_c
     from resilient_dsc.plots import new_figure, save_figure
     from resilient_dsc.scenarios import load_scenario
+    from resilient_dsc.theory.toml_writer import write_scenario
 
     sc = load_scenario("example2")
     toml = write_scenario(sc, tmp_path / "s.toml")

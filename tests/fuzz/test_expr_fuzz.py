@@ -1,4 +1,4 @@
-"""Fuzz of the safe expression compiler (``scenarios/expr.py``).
+"""Fuzz of the safe expression compiler (``expr.py``).
 
 * Expressions drawn from the grammar parse, and their tree evaluates like the drawn tree.
 * Token-mutated expressions (hostile tokens: dunder names, attributes, lambdas,
@@ -30,8 +30,7 @@ from fuzz._fuzz import (
 from hypothesis import given
 from hypothesis import strategies as st
 
-from resilient_dsc.scenarios import Scenario, scenario_from_dict
-from resilient_dsc.scenarios.expr import (
+from resilient_dsc.expr import (
     EMIT_NAMESPACE,
     FUNCTIONS,
     MAX_DEPTH,
@@ -43,6 +42,7 @@ from resilient_dsc.scenarios.expr import (
     parse,
     variables_of,
 )
+from resilient_dsc.scenarios import Scenario, scenario_from_dict
 
 VARS = frozenset({"t", "x1_1", "x1_2", "x2_1", "u1"})
 CONSTS = {"g": 9.8, "c_1": 0.25}

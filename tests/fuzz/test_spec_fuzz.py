@@ -10,7 +10,7 @@ import pytest
 from fuzz._fuzz import FAST, SLOW, check_outcome, mutated, mutated_bytes, spec_bases, spec_bytes
 from hypothesis import given
 
-from resilient_dsc.sweep.spec import MAX_RUNS, SweepSpec, load_spec, spec_from_dict
+from resilient_dsc.sweeps.spec import MAX_RUNS, SweepSpec, load_spec, spec_from_dict
 
 BASES = spec_bases()
 BYTES = spec_bytes()

@@ -1,4 +1,4 @@
-"""Fuzz of the tune-spec reader (``resilient_dsc.tune.spec``): every input is a
+"""Fuzz of the tune-spec reader (``resilient_dsc.tuning.spec``): every input is a
 :class:`TuneSpec` or a one-line ``InputError`` (mutated spec trees, random or byte-edited
 spec files). Skipped where the tune feature is not installed."""
 
@@ -11,7 +11,7 @@ import tomlkit
 from fuzz._fuzz import FAST, REPO, SLOW, check_outcome, mutated, mutated_bytes
 from hypothesis import given
 
-tune_spec = pytest.importorskip("resilient_dsc.tune.spec")
+tune_spec = pytest.importorskip("resilient_dsc.tuning.spec")
 
 FILES = sorted(p for p in (REPO / "tuning").glob("*.toml") if not p.name.startswith("falsify_"))
 BASES = [tomllib.loads(p.read_text()) for p in FILES]

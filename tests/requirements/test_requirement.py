@@ -13,7 +13,7 @@ from resilient_dsc import simulate
 from resilient_dsc.cli import main as cli_main
 from resilient_dsc.errors import InputError
 from resilient_dsc.requirements import parse_requirement, robustness_batch, shorthand
-from resilient_dsc.tune.objective import run_metrics
+from resilient_dsc.tuning.objective import run_metrics
 
 SOLVER = dict(rtol=1e-6, atol=1e-9, method="RK45")
 H = 8.0  #: a short horizon keeps these runs cheap

@@ -10,10 +10,10 @@ import pytest
 
 from resilient_dsc import load_scenario, simulate
 from resilient_dsc.errors import InputError
-from resilient_dsc.falsify import falsify
-from resilient_dsc.falsify.spec import falsify_spec_from_dict
-from resilient_dsc.tune.objective import constraints
-from resilient_dsc.tune.verdict import failures
+from resilient_dsc.falsification import falsify
+from resilient_dsc.falsification.spec import falsify_spec_from_dict
+from resilient_dsc.tuning.objective import constraints
+from resilient_dsc.tuning.verdict import failures
 
 pytest.importorskip("optuna")
 
@@ -100,7 +100,7 @@ def test_constraint_and_verdict_of_rows():
         {"status": "unstable", "robustness": -0.1},
     ]
     assert failures(rows, None, None) == 1
-    from resilient_dsc.tune.spec import tune_spec_from_dict  # noqa: F401  (spec parses stl)
+    from resilient_dsc.tuning.spec import tune_spec_from_dict  # noqa: F401  (spec parses stl)
 
     class S:  # constraints() reads nothing else of the spec with a formula
         pass
@@ -113,8 +113,8 @@ def test_constraint_and_verdict_of_rows():
 
 def test_tune_with_an_stl_constraint_and_its_held_out_verdict(tmp_path):
     from resilient_dsc.sim.batch import apply_variation
-    from resilient_dsc.tune import load_tune_spec, tune
-    from resilient_dsc.tune.training import validation_draws, variation
+    from resilient_dsc.tuning import load_tune_spec, tune
+    from resilient_dsc.tuning.training import validation_draws, variation
 
     path = tmp_path / "tiny.toml"
     path.write_text(TUNE.format(controller="proposed", free=FREE, stl=SETTLE))
@@ -140,7 +140,7 @@ def test_tune_with_an_stl_constraint_and_its_held_out_verdict(tmp_path):
 
 
 def test_sweep_stable_iff_the_requirement_holds(tmp_path):
-    from resilient_dsc.sweep import sweep
+    from resilient_dsc.sweeps import sweep
 
     spec = {
         "scenario": "example2",

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from resilient_dsc.scenarios.expr import (
+from resilient_dsc.expr import (
     EMIT_NAMESPACE,
     ExpressionError,
     diff,

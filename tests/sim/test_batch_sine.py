@@ -6,7 +6,7 @@ import pytest
 
 from resilient_dsc import load_scenario, simulate_batch
 from resilient_dsc.errors import InputError
-from resilient_dsc.scenarios.expr import evaluate
+from resilient_dsc.expr import evaluate
 from resilient_dsc.sim.batch import apply_variation, sine_sensitivity
 
 pytest.importorskip("numba")

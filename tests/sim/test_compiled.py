@@ -277,7 +277,7 @@ def test_evaluator_matches_the_reference_interpreter(text, x11, x12, x21, u1):
     """psi_{1,2} as a program on the compiled evaluator == expr.evaluate (same IEEE ops), and
     its fused program (registers, leaf operands, the trig table) == its plain postfix
     program bit for bit (more in test_plant_eval.py)."""
-    from resilient_dsc.scenarios.expr import evaluate
+    from resilient_dsc.expr import evaluate
     from resilient_dsc.sim.compiled import compile_plant
 
     sc = scenario_from_dict(

@@ -15,7 +15,7 @@ from _plain_laws import one_based, proposed, proposed_init
 from scipy.integrate import solve_ivp
 
 from resilient_dsc import load_scenario, simulate
-from resilient_dsc.scenarios.expr import evaluate
+from resilient_dsc.expr import evaluate
 
 SCENARIO = Path(__file__).parents[1] / "data" / "smooth_n45.toml"
 HORIZON = 0.4

@@ -115,7 +115,7 @@ def test_scenario_solver_table_reads_the_registry(tmp_path):
 
 
 def test_sweep_spec_filters_by_its_backend():
-    from resilient_dsc.sweep.spec import spec_from_dict
+    from resilient_dsc.sweeps.spec import spec_from_dict
 
     base = {
         "scenario": "example2",
@@ -139,7 +139,7 @@ def test_sweep_spec_filters_by_its_backend():
 def test_tune_and_falsify_specs_take_the_batch_methods():
     """tune and falsify read ``method`` with one reader (tune.spec.solver_of): the methods of
     the compiled batch kernel, Tsit5 included; a reference-only method is refused."""
-    from resilient_dsc.tune.spec import solver_of
+    from resilient_dsc.tuning.spec import solver_of
 
     def fail(field, message):
         raise InputError(f"{field}: {message}")

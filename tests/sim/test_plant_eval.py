@@ -16,8 +16,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from resilient_dsc.expr import evaluate
 from resilient_dsc.scenarios import load_scenario, scenario_from_dict
-from resilient_dsc.scenarios.expr import evaluate
 from resilient_dsc.sim._fast import codegen
 from resilient_dsc.sim._fast.system import system_tuple
 from resilient_dsc.sim.compiled import compile_plant, prepare

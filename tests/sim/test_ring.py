@@ -110,7 +110,7 @@ def test_ring_metrics_only_run():
 
 def test_trees_are_what_the_parser_makes_of_the_texts():
     """The ring builds its trees directly (fast for N = 10^4): they equal the parsed texts."""
-    from resilient_dsc.scenarios.expr import parse
+    from resilient_dsc.expr import parse
 
     sc = pendulum_ring(5, seed=3, phi_amplitude=0.3)
     for i, spec in enumerate(sc.subsystems, 1):

@@ -121,7 +121,7 @@ def test_bad_input_is_one_line(tmp_path):
 
 
 def test_requirement_goes_to_the_tuning_spec(tmp_path):
-    from resilient_dsc.tune import tune_spec_from_dict
+    from resilient_dsc.tuning import tune_spec_from_dict
     from resilient_dsc.workflow.pipeline import tune_spec
 
     start = starting_gains(
@@ -303,7 +303,7 @@ def test_a_rerun_resumes_the_same_study(designed):
     """Rerunning the same design on its folder keeps every trial (an interrupted run resumes)."""
     import optuna
 
-    from resilient_dsc.tune import study as st
+    from resilient_dsc.tuning import study as st
 
     def trials():
         store = st.storage(designed.out / "tune")

@@ -60,7 +60,7 @@ def add_cluster_arguments(p: argparse.ArgumentParser) -> None:
 def cluster_options(args: argparse.Namespace) -> dict:
     """Checked ``scheduler``, ``security`` and ``dashboard`` of :func:`add_cluster_arguments`."""
     from ..errors import InputError
-    from ..sweep.execute import tls_security
+    from ..sweeps.execute import tls_security
 
     if args.scheduler is not None and not args.scheduler.startswith(SCHEMES):
         raise InputError(

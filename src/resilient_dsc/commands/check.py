@@ -90,7 +90,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..design import check, format_report, suggest_gains, write_scenario
+    from ..theory import check, format_report, suggest_gains, write_scenario
 
     scenario = load_scenario(args.scenario)
     u_max = args.u_max

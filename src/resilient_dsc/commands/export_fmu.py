@@ -49,7 +49,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..export_fmu import export_fmu
+    from ..fmi import export_fmu
 
     result = export_fmu(
         args.scenario,

@@ -48,7 +48,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..falsify import EXIT_VIOLATION, falsify, load_falsify_spec
+    from ..falsification import EXIT_VIOLATION, falsify, load_falsify_spec
 
     spec = load_falsify_spec(args.spec)
     res = falsify(

@@ -40,8 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from ..sweep import sweep
-    from ..sweep.store import read_meta
+    from ..sweeps import sweep
+    from ..sweeps.store import read_meta
 
     table = sweep(
         args.spec,

@@ -51,7 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from ..robust_tune import tune
-    from ..tune import load_tune_spec
+    from ..tuning import load_tune_spec
 
     spec = load_tune_spec(args.spec)
     res = tune(

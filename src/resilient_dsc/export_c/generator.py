@@ -17,7 +17,7 @@ API (``i`` = subsystem number)::
 
 The law itself is emitted by :func:`law_code` as C functions of a gains struct (``{p}gains``,
 ``{p}init``, ``{p}rhs``, ``{p}sample`` for a symbol prefix ``p``), so the FMU export
-(:mod:`resilient_dsc.export_fmu`) compiles the very same text with the gains as run-time
+(:mod:`resilient_dsc.fmi`) compiles the very same text with the gains as run-time
 parameters instead of constants.
 """
 
@@ -310,7 +310,7 @@ def law_code(gains: Gains, i: int, prefix: str = "", *, sample: bool = True) -> 
         if gains.L is None:
             raise ValueError(
                 "L: the domination gain L is not chosen; resolve it first "
-                "(resilient_dsc.sim.gain_rule.choose_domination_L)"
+                "(resilient_dsc.sim.choose_domination_L)"
             )
         n = gains.n
         fields = (("L", (gains.L,)), ("a", gains.a), ("c", gains.c), ("xh0", gains.xhat0))

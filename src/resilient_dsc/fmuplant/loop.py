@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control import LocalController
-from ..scenarios.expr import EMIT_NAMESPACE, Expr, emit
+from ..expr import EMIT_NAMESPACE, Expr, emit
 from .instance import FmuInstance
 
 _STATE = re.compile(r"^x(\d+)_(\d+)$")

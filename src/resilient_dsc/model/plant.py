@@ -19,7 +19,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ..scenarios.expr import EMIT_NAMESPACE, Expr, diff, emit
+from ..expr import EMIT_NAMESPACE, Expr, diff, emit
 
 _STATE = re.compile(r"^x(\d+)_(\d+)$")
 _INPUT = re.compile(r"^u(\d+)$")

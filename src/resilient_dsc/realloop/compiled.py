@@ -22,8 +22,8 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import InputError
+from ..expr import Binary, Call, Expr, Num, Var
 from ..model.plant import Plant
-from ..scenarios.expr import Binary, Call, Expr, Num, Var
 from ..sim._fast.contract import (
     C_FIDX,
     C_FTIME,

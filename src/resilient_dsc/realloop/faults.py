@@ -19,7 +19,7 @@ eval): ``health(t)`` of every shape is the one function
 :func:`resilient_dsc.sim._fast.health.fault_health` of the fault's row ``[kind, time,
 p1..p4]`` (:meth:`StepFault.table_row`), which the compiled sampled-data loop runs too.
 :func:`fault_bounds` gives the A3 quantities (docs/method.md §1) of the faulted
-sensitivity over a horizon for the checker in :mod:`resilient_dsc.design`: ``phi_lo``,
+sensitivity over a horizon for the checker in :mod:`resilient_dsc.theory`: ``phi_lo``,
 ``phi_hi`` and the largest ``|dphi/dt|``. An ideal jump (``width = 0``) has ``|dphi/dt| = inf``
 at the jump: A3 is violated in the strict sense, and the bound says so."""
 

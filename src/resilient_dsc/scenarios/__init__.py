@@ -1,6 +1,6 @@
 """User input as data: schema, safe expression compiler, shipped examples.
 
-Names are resolved lazily (PEP 562) so that ``resilient_dsc.scenarios.expr`` can be imported
+Names are resolved lazily (PEP 562) so that ``resilient_dsc.expr`` can be imported
 by ``model/`` without importing the schema, which itself builds on ``model/``.
 """
 

@@ -27,8 +27,8 @@ import math
 import numpy as np
 
 from ..control.gains import ProposedGains
+from ..expr import Binary, Call, Expr, Num, Var, parse
 from ..model.plant import SubsystemModel
-from .expr import Binary, Call, Expr, Num, Var, parse
 from .schema import Scenario, SubsystemSpec
 
 G, L_M, L_P = 9.8, 9.0, 3.0  #: gravity (m/s^2), pendulum and spring-attachment lengths (m)

@@ -2,7 +2,7 @@
 
 Every problem is reported as :class:`ScenarioError` with the text ``FILE: FIELD: what is
 wrong`` (fields 1-based, e.g. ``subsystems[2].controller.b``). Nothing in a file is executed:
-expressions go through :mod:`resilient_dsc.scenarios.expr`.
+expressions go through :mod:`resilient_dsc.expr`.
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ from typing import Any
 
 from ..control.gains import DominationGains, GainError, Gains, ProposedGains
 from ..errors import InputError
+from ..expr import FUNCTIONS, Expr, ExpressionError, Num, parse
 from ..fmuplant.spec import SUBSYSTEM_KEYS, parse_plant
 from ..integrators import unknown_method
 from ..model.plant import Plant, SubsystemModel, psi_hint, psi_variables
-from .expr import FUNCTIONS, Expr, ExpressionError, Num, parse
 
 CONTROLLER_TYPES = ("proposed", "nonadaptive", "domination")
 
@@ -332,7 +332,7 @@ def _number(value, fld: str, constants: Mapping[str, float], fail) -> float:
             fail(fld, f"must be finite, got an integer of {len(str(abs(value)))} digits")
     elif isinstance(value, str):
         try:
-            from .expr import evaluate
+            from ..expr import evaluate
 
             v = evaluate(parse(value, frozenset(), constants), {})
         except ExpressionError as exc:
@@ -398,7 +398,7 @@ def _subsystem(i: int, s: Mapping, orders, constants, fail) -> SubsystemSpec:
 def _phi_at_start(phi: Expr, fld: str, fail) -> None:
     """phi_i(0) must be a finite number: the observer starts from y_i(0) = phi_i(0) x_i,1(0)
     (a math error later in the run ends it as ``nonfinite``, naming the signal)."""
-    from .expr import evaluate
+    from ..expr import evaluate
 
     try:
         v = evaluate(phi, {"t": 0.0})

@@ -2,11 +2,11 @@
 
 from ._fast.system import COMPILED_METHODS
 from .closed_loop import ClosedLoop
-from .gain_rule import L_GRID, GainRuleError, choose_domination_L
+from .gain_rule import L_GRID, GainRuleError
 from .options import SolverOptions
 from .reference import METHODS, ReferenceOptions
 from .result import SimulationFailed, SimulationResult
-from .simulate import output_grid, resolve_gains, simulate_loop
+from .simulate import choose_domination_L, output_grid, resolve_gains, simulate_loop
 
 __all__ = [
     "COMPILED_METHODS",

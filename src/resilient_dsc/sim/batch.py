@@ -39,9 +39,9 @@ import numpy as np
 
 from ..control import DominationGains, GainError, Gains, ProposedGains
 from ..errors import InputError
+from ..expr import Binary, Call, Expr, Num, Var
 from ..integrators import driver_entry
 from ..scenarios import Scenario, load_scenario
-from ..scenarios.expr import Binary, Call, Expr, Num, Var
 from ._fast.contract import (
     BI_FIDX,
     BI_FTIME,

@@ -106,7 +106,7 @@ class ClosedLoop:
         Controllers first (their state entries), then each psi_{i,j} through the expression
         interpreter, so a math error (``log(0)``, division by zero) is pinned to one signal.
         """
-        from ..scenarios.expr import evaluate
+        from ..expr import evaluate
 
         y = self.measurements(t, X)
         u = np.zeros(self.plant.N)

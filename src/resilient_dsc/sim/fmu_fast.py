@@ -166,7 +166,7 @@ def _numbers_as_slots(e, consts: list[float], N: int):
     """``e`` with every number (but a power's exponent, which ``emit`` special-cases) replaced
     by the slot ``v[N + k]``, its value appended to ``consts``: one compiled function per
     expression shape, whatever its numbers (a sweep's or a tuning study's phi_i)."""
-    from ..scenarios.expr import Binary, Call, Num, Unary, Var
+    from ..expr import Binary, Call, Num, Unary, Var
 
     if isinstance(e, Num):
         consts.append(float(e.value))
@@ -192,7 +192,7 @@ def phi_pointer(exprs):
 
     import numba
 
-    from ..scenarios.expr import emit
+    from ..expr import emit
 
     N = len(exprs)
     consts: list[float] = []

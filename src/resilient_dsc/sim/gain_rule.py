@@ -13,8 +13,6 @@ would take an explicit integrator past the budget: every larger L is stiffer sti
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 
 from ..control.gains import DominationGains
@@ -59,11 +57,10 @@ def nominal_is_stable(result) -> bool:
     return result.ok and all(s["ultimate_bound"] <= SETTLING_THRESHOLD for s in result.summary())
 
 
-@lru_cache(maxsize=64)
-def choose_domination_L(scenario, grid: tuple[float, ...] = L_GRID) -> float:
-    """Smallest L on ``grid`` that stabilises the nominal (phi = 1) domination loop."""
-    from .simulate import simulate_loop as simulate  # local: simulate_loop uses this module
-
+def smallest_stabilising_L(scenario, simulate, grid: tuple[float, ...] = L_GRID) -> float:
+    """Smallest L on ``grid`` that stabilises the nominal (phi = 1) domination loop, each
+    candidate run by ``simulate`` (the continuous loop's ``simulate_loop``, passed in: this
+    module sits below it; the public entry is :func:`.simulate.choose_domination_L`)."""
     nominal = scenario.nominal()
     tried = []
     for L in grid:

@@ -18,6 +18,7 @@ from .choice import PathChoice, choose_method, explicit_choice, fallback
 from .choice import fast_filter_rate as fast_filter_rate  # re-exported
 from .closed_loop import ClosedLoop
 from .fmu_path import run_fmu_loop
+from .gain_rule import L_GRID, smallest_stabilising_L
 from .options import SolverOptions
 from .options import solver_options as _options
 from .reference import RawTrajectory, integrate_reference
@@ -33,8 +34,6 @@ def resolve_gains(scenario: Scenario, controller: str | None) -> list[Gains]:
     rho = 0, Pihat = 0); ``domination`` keeps a subsystem's own domination gains or builds the
     defaults, with ``L`` from the gain rule where it is not given.
     """
-    from .gain_rule import choose_domination_L
-
     out: list[Gains] = []
     for i, s in enumerate(scenario.subsystems, 1):
         g = s.controller
@@ -60,6 +59,13 @@ def resolve_gains(scenario: Scenario, controller: str | None) -> list[Gains]:
             replace(g, L=L) if isinstance(g, DominationGains) and g.L is None else g for g in out
         ]
     return out
+
+
+@lru_cache(maxsize=64)
+def choose_domination_L(scenario: Scenario, grid: tuple[float, ...] = L_GRID) -> float:
+    """Smallest L on ``grid`` that stabilises the nominal (phi = 1) domination loop
+    (docs/method.md §6: :func:`.gain_rule.smallest_stabilising_L` on the reference path)."""
+    return smallest_stabilising_L(scenario, simulate_loop, grid)
 
 
 def simulate_loop(

@@ -139,7 +139,7 @@ def _layout(fig, title: str, height: int = 420, **kw) -> None:
 
 # ----------------------------------------------------------------------------- plant
 def plant_section(page: Page, plant, check_report, summary: dict | None = None) -> None:
-    from ..scenarios.expr import variables_of
+    from ..expr import variables_of
 
     page.h2("plant", "The plant")
     N = plant.N
@@ -199,7 +199,7 @@ def plant_section(page: Page, plant, check_report, summary: dict | None = None) 
 def _sensitivity_figure(plant):
     import plotly.graph_objects as go
 
-    from ..design.vector import evaluate_array
+    from ..theory.vector import evaluate_array
 
     t = np.linspace(0.0, plant.horizon, 800)
     fig = go.Figure()
@@ -283,7 +283,7 @@ def _load_trials(tune_dir: Path) -> list[tuple[str, list]]:
     """(study name, trials) of every study of a tune folder's journal, rounds in order."""
     import optuna
 
-    from ..tune import study as st
+    from ..tuning import study as st
 
     st.quiet_optuna()
     store = st.storage(tune_dir)
@@ -322,7 +322,7 @@ def tune_sections(page: Page, tune_dir: Path, verdict_anchor: bool = True) -> di
 def _pareto_figure(rep: dict, studies):
     import plotly.graph_objects as go
 
-    from ..tune import study as st
+    from ..tuning import study as st
 
     names = rep["objectives"]
     two = len(names) >= 2
@@ -417,7 +417,7 @@ def _pareto_figure(rep: dict, studies):
 
 
 class _spec_like:
-    """What :func:`resilient_dsc.tune.study.best_trials` reads of a spec."""
+    """What :func:`resilient_dsc.tuning.study.best_trials` reads of a spec."""
 
     def __init__(self, rep: dict):
         self.pareto = len(rep["objectives"]) >= 2
@@ -591,7 +591,7 @@ def verdict_section(page: Page, rep: dict) -> None:
 
 # ----------------------------------------------------------------------------- map
 def map_section(page: Page, map_dir: Path, anchor: str = "map") -> None:
-    from ..sweep import store
+    from ..sweeps import store
 
     table = store.read_results(map_dir)
     page.h2(anchor, "Robustness map")
@@ -781,7 +781,7 @@ def design_page(
 
 def folder_kind(folder: Path) -> str:
     """``tune``, ``falsify``, ``sweep`` or ``design`` from the files of an output folder."""
-    from ..sweep import store
+    from ..sweeps import store
 
     if (folder / "design.json").is_file():
         return "design"
@@ -878,8 +878,8 @@ def falsify_page(page: Page, folder: Path) -> list[str]:
 
 def _redo_design_page(folder: Path, summary: dict) -> Path:
     """A design folder's page again from what it stored."""
-    from ..design import check
     from ..scenarios import load_scenario
+    from ..theory import check
     from .start import StartingGains
 
     start_sc = load_scenario(folder / "start.toml")

@@ -3,7 +3,7 @@
 Stages (each timed; the times are in ``DIR/design.json`` and the report):
 
 1. *start*: read the plant (controller tables optional, :mod:`.plant`), derive the starting
-   gains (:mod:`.start`), check them (Theorem 1, A2, A3: :func:`resilient_dsc.design.check`)
+   gains (:mod:`.start`), check them (Theorem 1, A2, A3: :func:`resilient_dsc.theory.check`)
    and write ``DIR/start.toml``;
 2. *tune*: :func:`resilient_dsc.tune` on a generated spec (``DIR/tune/spec.json``) over the
    uncertainty box (the user's or :func:`.start.default_uncertainty`), the falsifier in the
@@ -286,7 +286,7 @@ def design(
         axes = {k: v for k, v in dict(uncertainty).items() if k not in ("samples", "seed")}
         box_why = tuple(f"{k} = {v}" for k, v in axes.items())
         box_origin = "given by the user"
-    from ..design import check, write_scenario
+    from ..theory import check, write_scenario
 
     start_path = write_scenario(
         start_sc,
@@ -358,7 +358,7 @@ def design(
     t0 = time.perf_counter()
     map_dir = None
     if tuned_path is not None:
-        from ..sweep import sweep
+        from ..sweeps import sweep
 
         mspec = map_spec(tuned_path.resolve(), axes, b, bound)
         n = mspec["grid"]["phi_amplitude"]["num"] * len(mspec["grid"]["phi_frequency"]["values"])
@@ -433,7 +433,7 @@ def design(
 
 def _preflight(bound, u_max, requirement, uncertainty) -> None:
     """Refuse bad constraints or axes before the first second of work (tune's own reader)."""
-    from ..tune import tune_spec_from_dict
+    from ..tuning import tune_spec_from_dict
 
     cons: dict[str, object] = {"stable_bound": float(bound)}
     if u_max is not None:
@@ -459,7 +459,7 @@ def _preflight(bound, u_max, requirement, uncertainty) -> None:
 def _exports(final_sc, out: Path, binary: bool, say) -> list[str]:
     """C99 controllers and FMUs of the designed scenario; returns the files written."""
     from ..export_c import export_c
-    from ..export_fmu import export_fmu
+    from ..fmi import export_fmu
 
     files = []
     for i in range(1, final_sc.N + 1):

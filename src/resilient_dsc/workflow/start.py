@@ -24,7 +24,7 @@ D*)``); the starting gains are meant to run, the search and the falsifier then m
 how far the given ``phi_i`` strays from 1, ``w`` log-uniform in ``[w_lo / FREQ_FACTOR,
 w_hi FREQ_FACTOR]`` around the given frequencies ``w_i = max|dphi_i/dt| / ((phi_max_i -
 phi_min_i) / 2)`` (exact for a sine), ``p_i`` uniform in ``[0, 2 pi]``, ``x(0)`` scaled by
-``[0.5, 1.5]``. The extremes come from the A3 check (:func:`resilient_dsc.design.check`).
+``[0.5, 1.5]``. The extremes come from the A3 check (:func:`resilient_dsc.theory.check`).
 """
 
 from __future__ import annotations
@@ -33,8 +33,8 @@ import math
 from dataclasses import dataclass, replace
 
 from ..control.gains import ProposedGains, binomial_row
-from ..design import check
 from ..scenarios import Scenario
+from ..theory import check
 
 K_MARGIN = 0.1  #: relative margin over the A2 estimate (as check --suggest)
 LAMBDA_MIN = 2.0  #: smallest closed-loop bandwidth of the rule (1/s)
@@ -124,7 +124,7 @@ def starting_gains(
 
 def default_uncertainty(plant: Scenario) -> tuple[dict, tuple[str, ...]]:
     """The ``[uncertainty]`` axes around the plant's own ``phi_i`` and how they were chosen."""
-    from ..design.a3 import sensitivity_bounds
+    from ..theory.a3 import sensitivity_bounds
 
     amps, freqs = [], []
     for i, s in enumerate(plant.subsystems, 1):

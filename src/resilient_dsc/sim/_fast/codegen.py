@@ -1,6 +1,6 @@
 """Plant psi_{i,j} and phi_i(t) as *programs* read by one compiled evaluator (no per-plant compile).
 
-Every expression tree of the scenario (from :mod:`resilient_dsc.scenarios.expr`, never user
+Every expression tree of the scenario (from :mod:`resilient_dsc.expr`, never user
 text) is *canonicalised*: its numbers become parameter slots ``_p0, _p1, ...`` (exponents of
 ``**`` stay literal, so ``x**2`` is still evaluated as ``x*x``), its own first state
 becomes ``_o1``, its other own states ``x_{i,m}`` are addressed *relative to the output*
@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ...expr import Binary, Call, Expr, Num, Unary, Var, evaluate
 from ...model.plant import Plant
-from ...scenarios.expr import Binary, Call, Expr, Num, Unary, Var, evaluate
 from .contract import (
     META_COLUMNS,
     META_DEPTH,
