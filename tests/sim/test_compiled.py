@@ -34,6 +34,14 @@ def max_diff(a, b) -> float:
     return max(float(np.max(np.abs(a[n] - b[n]))) for n in a.names)
 
 
+def max_scaled_diff(a, b) -> float:
+    """Largest deviation of each signal over ``atol + rtol |b|`` with atol = rtol = 1
+    (as scipy's test_ivp scales errors): random plants reach |u| ~ 1e4, where an absolute
+    1e-6 is below the integrators' own rtol of 1e-11 times the accumulated steps."""
+    assert a.names == b.names
+    return max(float(np.max(np.abs(a[n] - b[n]) / (1.0 + np.max(np.abs(b[n]))))) for n in a.names)
+
+
 def with_domination(scenario, L=3.0):
     return scenario.with_gains([DominationGains(n=n, L=L) for n in scenario.orders])
 
@@ -209,7 +217,7 @@ def test_random_smooth_scenarios_agree(sc):
     fast = simulate(sc, backend="compiled")
     assert fast.status == ref.status
     if ref.ok:
-        assert max_diff(fast, ref) < SIGNAL_TOL
+        assert max_scaled_diff(fast, ref) < SIGNAL_TOL
 
 
 # ----------------------------------------------------------------------------- plant as data

@@ -8,7 +8,8 @@ import pytest
 
 from resilient_dsc.control.gains import DominationGains
 from resilient_dsc.scenarios.schema import scenario_from_dict
-from resilient_dsc.sim.gain_rule import GainRuleError, choose_domination_L, fastest_linear_mode
+from resilient_dsc.sim import choose_domination_L
+from resilient_dsc.sim.gain_rule import GainRuleError, fastest_linear_mode
 
 
 def _chain(a, horizon=1.0):

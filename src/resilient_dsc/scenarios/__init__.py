@@ -1,32 +1,24 @@
-"""User input as data: schema, safe expression compiler, shipped examples.
-
-Names are resolved lazily (PEP 562) so that ``resilient_dsc.expr`` can be imported
-by ``model/`` without importing the schema, which itself builds on ``model/``.
-"""
+"""User input as data: the schema and the shipped examples (the safe expression compiler
+they use is :mod:`resilient_dsc.expr`, at the package's base, re-exported here)."""
 
 from __future__ import annotations
 
-import importlib
+from ..expr import ExpressionError, parse
+from .registry import SHIPPED, list_scenarios, load_scenario, shipped_path
+from .ring import pendulum_ring
+from .schema import Scenario, ScenarioError, SubsystemSpec, load_toml, scenario_from_dict
 
-_EXPORTS = {
-    "ExpressionError": "expr",
-    "parse": "expr",
-    "pendulum_ring": "ring",
-    "SHIPPED": "registry",
-    "list_scenarios": "registry",
-    "load_scenario": "registry",
-    "shipped_path": "registry",
-    "Scenario": "schema",
-    "ScenarioError": "schema",
-    "SubsystemSpec": "schema",
-    "load_toml": "schema",
-    "scenario_from_dict": "schema",
-}
-
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__all__ = [
+    "SHIPPED",
+    "ExpressionError",
+    "Scenario",
+    "ScenarioError",
+    "SubsystemSpec",
+    "list_scenarios",
+    "load_scenario",
+    "load_toml",
+    "parse",
+    "pendulum_ring",
+    "scenario_from_dict",
+    "shipped_path",
+]

@@ -183,7 +183,7 @@ def make_plan(spec: SweepSpec, backend: str = "reference") -> Plan:
         raise InputError(f"{spec.source}: output_step: {step} is larger than horizon {horizon}")
     L = None
     if needs_gain_rule(spec, base):
-        from ..sim.gain_rule import GainRuleError, choose_domination_L
+        from ..sim import GainRuleError, choose_domination_L
 
         try:
             L = choose_domination_L(base)
