@@ -12,11 +12,13 @@ from .control import DominationGains, ProposedGains
 from .falsification import FalsifyResult, falsify
 from .fmi import export_fmu
 from .front import simulate
+from .integrators import REGISTRY as METHODS
+from .integrators import Method
 from .requirements import Requirement, parse_requirement, robustness_batch
 from .robust_tune import tune
 from .scenarios import Scenario, ScenarioError, list_scenarios, load_scenario
 from .scenarios.ring import pendulum_ring
-from .sim import SimulationFailed, SimulationResult, choose_domination_L
+from .sim import SimulationFailed, SimulationResult, SolverOptions, choose_domination_L
 from .sim.batch import batch_method, simulate_batch
 from .sweeps import sweep
 from .theory import DesignReport, check
@@ -28,6 +30,8 @@ __all__ = [
     "DesignReport",
     "DesignResult",
     "DominationGains",
+    "METHODS",
+    "Method",
     "FalsifyResult",
     "ProposedGains",
     "Requirement",
@@ -35,6 +39,7 @@ __all__ = [
     "ScenarioError",
     "SimulationFailed",
     "SimulationResult",
+    "SolverOptions",
     "TuneResult",
     "__version__",
     "batch_method",
