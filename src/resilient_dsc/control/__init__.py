@@ -7,7 +7,7 @@ from .domination import DominationController
 from .gains import DominationGains, GainError, Gains, ProposedGains, require_hurwitz
 from .proposed import ProposedController
 
-#: controller type name -> class (ARCHITECTURE: registries, not if-chains)
+#: controller type name -> class (a registry, not an if-chain)
 CONTROLLERS: dict[str, type] = {
     "proposed": ProposedController,
     "nonadaptive": ProposedController,

@@ -1,4 +1,4 @@
-"""The local-controller protocol (ARCHITECTURE: decentralisation is structural).
+"""The local-controller protocol (decentralisation is structural).
 
 A local controller is a value with its own state; the closed loop calls
 

@@ -1,4 +1,4 @@
-"""Shipped scenarios, looked up by name (ARCHITECTURE: registries, not if-chains)."""
+"""Shipped scenarios, looked up by name (a registry, not an if-chain)."""
 
 from __future__ import annotations
 

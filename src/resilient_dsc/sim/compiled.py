@@ -11,8 +11,10 @@
   reference path runs;
 * the integrator: SciPy's explicit Runge–Kutta pairs (RK23, RK45 = Dormand–Prince 5(4), DOP853;
   Tsitouras's Tsit5 as tableau data, :mod:`.tsit5`) re-implemented in Numba with SciPy's
-  step-size control, error norms and dense output, and the reference path's checks (divergence
-  bound, non-finite values, RHS budget, partial trajectory).
+  step-size control, error norms and dense output, the Rosenbrock-W method ROS34PW2 and a port
+  of SciPy's LSODA (Adams/BDF), all steppers of one step loop with the reference path's checks
+  (divergence bound, non-finite values, RHS budget, partial trajectory); the methods and their
+  entry points are the registry's (:mod:`resilient_dsc.integrators`).
 
 The engine is one module, cached on disk keyed by a hash of its source (see
 :mod:`._fast.modules`): it compiles once per engine and Numba version (each entry point on its

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..errors import SimulationError
 
-#: status -> default message (ARCHITECTURE: failures are data with a message, one table).
+#: status -> default message (failures are data with a message, one table).
 STATUS_MESSAGES: dict[str, str] = {
     "ok": "integration reached the horizon",
     "diverged": "a signal left the divergence bound",
