@@ -32,7 +32,7 @@ class SolverOptions:
     rtol: float = 1e-11
     atol: float = 1e-13
     max_step: float = np.inf
-    divergence_bound: float = 1e6  #: |state| beyond this ends the run as "diverged"
+    divergence_bound: float = 1e6  #: a state of magnitude beyond this ends the run as "diverged"
     max_nfev: int | None = None  #: budget of right-hand-side calls (None: unlimited)
 
     def __post_init__(self) -> None:
