@@ -7,6 +7,7 @@ Public API::
     result.summary(); result.to_csv("out/trajectory.csv")
 """
 
+from . import realloop as realloop  # registers the real loop's scenario tables (schema)
 from ._version import __version__
 from .control import DominationGains, ProposedGains
 from .falsification import FalsifyResult, falsify

@@ -34,20 +34,17 @@ MAX_DENSE_STATES = 1000
 
 #: compiled steppers (``sim/_fast``) -> the generated module's function of each entry point
 STEPPER_ENTRIES: dict[str, dict[str, str]] = {
-    "rk": {  # the explicit pairs (driver_src)
-        "run_record": "run_record",
+    "rk": {  # the explicit pairs (rk_src)
         "new_carry": "new_carry",
         "integrate_carry": "integrate_carry",
         "run_batch": "run_batch",
     },
     "rosenbrock": {  # Rosenbrock-W (rosenbrock_src)
-        "run_record": "run_record_rosenbrock",
         "new_carry": "new_carry_rosenbrock",
         "integrate_carry": "rosenbrock_carry",
         "run_batch": "run_batch_rosenbrock",
     },
     "lsoda": {  # Adams/BDF (multistep_src)
-        "run_record": "run_record_lsoda",
         "new_carry": "new_carry_lsoda",
         "integrate_carry": "lsoda_carry",
         "run_batch": "run_batch_lsoda",
@@ -55,7 +52,7 @@ STEPPER_ENTRIES: dict[str, dict[str, str]] = {
 }
 #: steppers whose entry points have a parallel twin (``<name>_par``: loops over subsystems on
 #: every core) and the entry points that have one
-PARALLEL_ENTRIES: dict[str, tuple[str, ...]] = {"rk": ("run_record", "integrate_carry")}
+PARALLEL_ENTRIES: dict[str, tuple[str, ...]] = {"rk": ("integrate_carry",)}
 
 #: the capabilities :func:`method_names` filters by
 CAPABILITIES = ("reference", "compiled", "batch", "sampled", "dense_lu")
@@ -238,10 +235,9 @@ def reference_solver(name: str):
 
 
 def driver_entry(module, method: str, name: str, parallel: bool = False):
-    """The generated engine module's function for entry point ``name`` (``run_record``,
-    ``new_carry``, ``integrate_carry``, ``run_batch``) of ``method``: the one method
-    dispatch; ``parallel``: its twin whose loops over subsystems run on every core (where the
-    stepper has one)."""
+    """The generated engine module's function for entry point ``name`` (``new_carry``,
+    ``integrate_carry``, ``run_batch``) of ``method``: the one method dispatch; ``parallel``:
+    its twin whose loops over subsystems run on every core (where the stepper has one)."""
     stepper = get_method(method).stepper
     if stepper is None:
         raise InputError(

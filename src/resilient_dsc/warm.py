@@ -63,13 +63,16 @@ def _parallel() -> None:
 
 #: name -> job that compiles a group of entry points (largest first)
 WARM_JOBS: dict[str, Callable[[], None]] = {
-    "parallel": _parallel,
     "explicit": _explicit,
-    "multistep": _multistep,
     "stiff": _stiff,
-    "sampled": _sampled,
+    "multistep": _multistep,
     "batch": _batch,
+    "sampled": _sampled,
+    "parallel": _parallel,
 }
+#: the jobs :func:`warm_engine` runs by default: all but the parallel twins, which only loops
+#: of at least ``PARALLEL_MIN_STATES`` states run (``warm_engine(["parallel"])`` compiles them)
+DEFAULT_JOBS = ("explicit", "stiff", "multistep", "batch", "sampled")
 
 
 def _timed(name: str) -> tuple[str, float]:
@@ -83,9 +86,9 @@ def warm_engine(
     processes: int = 2,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, float]:
-    """Compile (or load) the engine's entry points: ``jobs`` (default: all of
-    :data:`WARM_JOBS`) on ``processes`` processes; returns seconds per job."""
-    names = list(WARM_JOBS) if jobs is None else list(jobs)
+    """Compile (or load) the engine's entry points: ``jobs`` (default: :data:`DEFAULT_JOBS`;
+    the names of :data:`WARM_JOBS`) on ``processes`` processes; returns seconds per job."""
+    names = list(DEFAULT_JOBS) if jobs is None else list(jobs)
     unknown = sorted(set(names) - set(WARM_JOBS))
     if unknown:
         raise ValueError(f"unknown warm-up job(s) {unknown}; known: {', '.join(WARM_JOBS)}")
@@ -101,4 +104,4 @@ def warm_engine(
     return out
 
 
-__all__ = ["WARM_JOBS", "warm_engine"]
+__all__ = ["DEFAULT_JOBS", "WARM_JOBS", "warm_engine"]

@@ -138,3 +138,23 @@ def test_cli_list(capsys):
     assert cli(["list"]) == 0
     out = capsys.readouterr().out
     assert "example1" in out and "example2" in out
+
+
+def test_the_real_loop_tables_are_read_by_the_reader_the_real_loop_registers(monkeypatch):
+    """The schema imports nothing above it: the real loop registers the reader of its tables
+    (sample_period, sensor, actuator, fault), and without one such a file is refused."""
+    from resilient_dsc.realloop.options import parse_realloop
+    from resilient_dsc.scenarios import schema
+
+    keys, reader = schema._TABLE_READERS["realloop"]
+    assert reader is parse_realloop and keys == {"sample_period", "sensor", "actuator", "fault"}
+    data = {
+        "sample_period": 0.01,
+        "subsystems": [{"x0": [0.1, 0.0], "psi": ["0", "0"], "sensitivity": "1"}],
+    }
+    data["subsystems"][0]["controller"] = {"type": "domination", "L": 5}
+    sc = schema.scenario_from_dict(data)
+    assert dict(sc.options)["realloop"].sample_period == 0.01
+    monkeypatch.setattr(schema, "_TABLE_READERS", {})
+    with pytest.raises(RuntimeError, match="sample_period: no reader"):
+        schema.scenario_from_dict(data)

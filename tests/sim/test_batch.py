@@ -128,7 +128,7 @@ def test_batch_run_takes_the_steps_of_simulate():
 
 
 def test_warm_engine_runs_its_jobs_and_refuses_unknown_ones():
-    from resilient_dsc.warm import WARM_JOBS, warm_engine
+    from resilient_dsc.warm import DEFAULT_JOBS, WARM_JOBS, warm_engine
 
     said = []
     out = warm_engine(["batch"], processes=1, progress=said.append)
@@ -137,6 +137,7 @@ def test_warm_engine_runs_its_jobs_and_refuses_unknown_ones():
     with pytest.raises(ValueError, match="unknown warm-up job"):
         warm_engine(["nope"])
     assert {"explicit", "batch", "sampled", "stiff", "parallel"} <= set(WARM_JOBS)
+    assert set(DEFAULT_JOBS) == set(WARM_JOBS) - {"parallel"}  # the twins: large loops only
 
 
 def test_large_batch_takes_the_multistep_method_where_it_needs_fewer_calls():
@@ -184,3 +185,12 @@ def test_a_bad_gains_object_shared_by_runs_names_its_first_run(example2):
     variations = [{}, {"gains": bad}, {"gains": bad}]
     with pytest.raises(InputError, match=r"variations\[1\]: gains\[1\]\.b: value 2 must be > 0"):
         simulate_batch(example2, variations, horizon=0.1)
+
+
+def test_a_batch_reports_progress_and_refuses_a_bad_thread_count(example2, capsys):
+    kw = {"horizon": 0.5, "method": "RK45", "rtol": 1e-6, "atol": 1e-9}
+    variations = [{"x0_scale": 0.6 + 0.1 * k} for k in range(3)]
+    simulate_batch(example2, variations, workers=2, progress=True, **kw)
+    assert "batch: 3/3 runs" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="workers must be in 1.."):
+        simulate_batch(example2, variations, workers=10_000, **kw)

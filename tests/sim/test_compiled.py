@@ -484,22 +484,6 @@ def test_cli_large_ring_writes_metrics_and_a_selection(tmp_path, capsys, monkeyp
     assert not (out / "trajectory.parquet").exists()
 
 
-def test_one_call_entry_point_keeps_its_contract(example2):
-    """run_one (used by callers that integrate from a given state) == simulate's run."""
-    from resilient_dsc.sim.compiled import driver_args, prepare
-    from resilient_dsc.sim.simulate import output_grid, solver_options
-
-    opts = solver_options(example2, **BASE)
-    grid = output_grid(2.0, 0.01)
-    prep = prepare(example2.plant, resolve_gains(example2, None))
-    n = prep.layout.n_states
-    out = prep.plant.module.run_one(prep.S, prep.x0, grid, np.arange(n), *driver_args(opts), True)
-    T, Xs, U, rows = out[:4]
-    full = simulate(example2, horizon=2.0, output_step=0.01, backend="compiled", **BASE)
-    assert rows == grid.size and out[4] == 0 and out[8] == full.stats["nfev"]
-    assert np.array_equal(Xs[:rows, 0], full["x1_1"]) and np.array_equal(U[:rows, 2], full["u3"])
-
-
 def test_every_integrator_is_a_stepper_of_the_one_step_loop():
     """The explicit pairs, ROS34PW2 and LSODA run the same loop code (sampling, counters,
     carry, budget and divergence checks), each with its own stepper swapped in."""
@@ -508,8 +492,8 @@ def test_every_integrator_is_a_stepper_of_the_one_step_loop():
     mod = engine_module()
     loops = [mod.integrate_carry, mod.integrate_carry_par, mod.rosenbrock_carry, mod.lsoda_carry]
     assert {fn.py_func.__code__ for fn in loops} == {mod._drive.__code__}
-    steps = {fn.py_func.__globals__["_stepper_step"] for fn in loops}
-    assert len(steps) == 3
+    steps = {fn.py_func.__globals__["_stepper_step"].py_func.__code__ for fn in loops}
+    assert len(steps) == 3  # the parallel twin runs the explicit pairs' step, compiled again
 
 
 @pytest.mark.parametrize("method", ["RK45", "DOP853", "ROS34PW2", "LSODA"])

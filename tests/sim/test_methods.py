@@ -48,7 +48,7 @@ def test_every_entry_resolves_on_its_backends():
         if m.compiled:
             assert len(tableau(m.name)) > 0
     names = {frozenset(e) for e in STEPPER_ENTRIES.values()}
-    assert names == {frozenset(("run_record", "new_carry", "integrate_carry", "run_batch"))}
+    assert names == {frozenset(("new_carry", "integrate_carry", "run_batch"))}
     with pytest.raises(InputError, match="compiled backend only"):
         reference_solver("ROS34PW2")
 
@@ -59,12 +59,12 @@ def test_driver_entry_dispatches_by_stepper():
             return name
 
     mod = Module()
-    assert driver_entry(mod, "Tsit5", "run_record", parallel=True) == "run_record_par"
-    assert driver_entry(mod, "RK45", "run_batch", parallel=True) == "run_batch"
+    assert driver_entry(mod, "Tsit5", "integrate_carry", parallel=True) == "integrate_carry_par"
+    assert driver_entry(mod, "ROS34PW2", "integrate_carry", parallel=True) == "rosenbrock_carry"
     assert driver_entry(mod, "ROS34PW2", "integrate_carry") == "rosenbrock_carry"
     assert driver_entry(mod, "LSODA", "new_carry") == "new_carry_lsoda"
     with pytest.raises(InputError, match="compiled backend runs"):
-        driver_entry(mod, "Radau", "run_record")
+        driver_entry(mod, "Radau", "integrate_carry")
 
 
 def test_dense_lu_limit_from_the_registry():

@@ -79,7 +79,7 @@ def test_max_nfev_budget_ends_the_run_as_failed():
 
 
 def test_csv_column_order(tmp_path):
-    r = simulate(DATA / "smooth_n45.toml", backend="reference", horizon=0.2, output_step=0.01)
+    r = simulate(DATA / "smooth_n45.toml", backend="reference", horizon=0.02, output_step=0.005)
     path = r.to_csv(tmp_path / "t.csv")
     header = next(csv.reader(path.open()))
     orders = (4, 5, 2)

@@ -120,6 +120,7 @@ def test_trees_are_what_the_parser_makes_of_the_texts():
         assert spec.model.sensitivity == parse(spec.sensitivity_text, frozenset({"t"}))
 
 
+@pytest.mark.slow  # compiles the parallel twins (not part of the engine's default warm-up)
 def test_parallel_twins_agree_with_the_serial_driver(monkeypatch):
     """Loops above PARALLEL_MIN_STATES run the parallel twins of the driver: same steps and
     the same result as the serial driver up to the rounding of the per-thread sums."""

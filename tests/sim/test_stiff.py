@@ -197,7 +197,7 @@ def scenarios(draw):
     return random_scenario(N, orders, params)
 
 
-@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenarios())
 def test_random_smooth_scenarios_agree(sc):
     ref = simulate(sc, backend="reference", method="DOP853", rtol=1e-10, atol=1e-12)

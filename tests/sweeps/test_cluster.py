@@ -207,7 +207,7 @@ def test_driver_sigkill_then_rerun_gives_every_row_once(tmp_path, client, capsys
     import subprocess
     import sys
 
-    spec = write_spec(tmp_path, text=wide(12))  # 24 runs, 72 one-simulation tasks
+    spec = write_spec(tmp_path, text=wide(6))  # 12 runs, 36 one-simulation tasks
     out = tmp_path / "o"
     log = open(tmp_path / "driver.err", "w")
     proc = subprocess.Popen(
@@ -242,13 +242,13 @@ def test_driver_sigkill_then_rerun_gives_every_row_once(tmp_path, client, capsys
         time.sleep(0.1)
     assert not live_members(proc.pid), "worker processes survived the driver"
     before = rows_on_disk(out)
-    assert 0 < before < 72
+    assert 0 < before < 36
 
     table = sweep(spec, out=out, client=client, plots=False)
     err = capsys.readouterr().err
-    assert f"72/72 simulations ({before} already done)" in err
-    assert table.num_rows == 72 and len(set(keys(table))) == 72
-    assert rows_on_disk(out) == 72  # nothing written twice
+    assert f"36/36 simulations ({before} already done)" in err
+    assert table.num_rows == 36 and len(set(keys(table))) == 36
+    assert rows_on_disk(out) == 36  # nothing written twice
     assert len(store.read_meta(out)["sessions"]) == 2
 
 

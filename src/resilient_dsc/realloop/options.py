@@ -29,6 +29,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
+from ..scenarios.schema import register_table_reader
 from .devices import ActuatorModel, NoiseModel, SensorModel
 from .faults import FAULTS, Fault
 
@@ -267,6 +268,10 @@ def parse_realloop(data: Mapping, subsystems: list[Mapping], fail: Fail) -> Real
         actuators.append(actuator)
         faults.append(fault)
     return RealLoopSpec(Ts, tuple(sensors), tuple(actuators), tuple(faults))
+
+
+#: the scenario schema reads the real loop's tables through this reader (validated at load)
+register_table_reader("realloop", {"sample_period", "sensor", "actuator", "fault"}, parse_realloop)
 
 
 def realloop_spec(scenario) -> RealLoopSpec:

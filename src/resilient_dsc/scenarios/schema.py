@@ -38,6 +38,8 @@ _TOP_KEYS = {
     "actuator",  # real loop (resilient_dsc.realloop)
     "plant",  # a plant FMU (resilient_dsc.fmuplant)
 }
+#: keys whose tables a later layer reads (:func:`register_table_reader`)
+_LATER_KEYS = {"sample_period", "sensor", "actuator", "fault"}
 _SOLVER_KEYS = {"method", "rtol", "atol", "max_step", "divergence_bound"}
 _SUB_KEYS = {"x0", "sensitivity", "psi", "controller", "name", "sensor", "actuator", "fault"}
 _PROPOSED_KEYS = {"type", "D", "b", "alpha", "kappa", "delta", "rho", "sigma", "k", "xhat0"}
@@ -53,6 +55,37 @@ _REQUIRED = {
 }
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _RESERVED = re.compile(r"^(t|x\d+_\d+|u\d+)$")
+
+
+#: readers of tables a later layer owns (the real loop's ``sample_period``, ``[sensor]``,
+#: ``[actuator]`` and the subsystems' ``fault`` tables): name -> (keys, reader). A reader
+#: ``reader(data, subsystems, fail)`` returns a value whose ``active`` says whether to keep it
+#: in ``Scenario.options[name]``. The layer registers its reader when imported (the package
+#: root imports it), so this module imports nothing above it.
+_TABLE_READERS: dict[str, tuple[frozenset[str], Any]] = {}
+
+
+def register_table_reader(name: str, keys: set[str], reader) -> None:
+    """Let ``reader`` read (and validate) the tables ``keys`` of every scenario loaded from
+    now on, its value stored as ``Scenario.options[name]`` when active."""
+    _TABLE_READERS[name] = (frozenset(keys), reader)
+
+
+def _table_options(data: Mapping, subs: list, fail) -> tuple:
+    """The registered readers' values (those active), in registration order."""
+    used = set(data) | {k for s in subs for k in s}
+    owned = set().union(*(keys for keys, _ in _TABLE_READERS.values()))
+    for key in sorted(used & _LATER_KEYS - owned):
+        raise RuntimeError(
+            f"{key}: no reader of this table is registered (import resilient_dsc, which "
+            "registers the real loop's)"
+        )
+    out = []
+    for name, (_keys, reader) in _TABLE_READERS.items():
+        value = reader(data, subs, fail)
+        if value.active:
+            out.append((name, value))
+    return tuple(out)
 
 
 def one_line(text: str, limit: int = 300) -> str:
@@ -200,11 +233,8 @@ def scenario_from_dict(
     else:
         fmu, specs = None, _expression_plant(subs, constants, fail)
     solver = _solver(data.get("solver", {}), constants, fail)
-    from ..realloop.options import parse_realloop  # real loop: sample period, devices, faults
-
-    realloop = parse_realloop(data, subs, fail)
     return Scenario(
-        options=(("realloop", realloop),) if realloop.active else (),
+        options=_table_options(data, subs, fail),
         name=name.strip(),
         solver=solver,
         subsystems=specs,

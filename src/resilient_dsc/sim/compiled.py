@@ -23,6 +23,7 @@ first call), and every plant of every later process loads the same machine code.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -293,19 +294,21 @@ def integrate_compiled(
     names, store, out_idx = select_signals(loop, signals)
     mod = prep.plant.module
     threads = parallel_threads(loop.n_states)
-    # the one method dispatch (explicit pairs or rosenbrock_src): see _fast.rosenbrock
-    run_record = driver_entry(mod, opts.method, "run_record", threads > 1)
-    fresh = not run_record.signatures
+    # the one method dispatch: the stepper's step loop, for a whole run and a run in pieces
+    integrate_carry = driver_entry(mod, opts.method, "integrate_carry", threads > 1)
+    fresh = not integrate_carry.signatures
     N = loop.plant.N
+    X0 = mod.initial_state(prep.S, prep.x0, t_grid[0])
     if check_start is not None:
-        check_start(mod.initial_state(prep.S, prep.x0, t_grid[0]))
+        check_start(X0)
     start = time.perf_counter()
     rec = new_record_for(mod, t_grid, store, out_idx, N)
     band = SETTLING_THRESHOLD
+    C, Y, F = driver_entry(mod, opts.method, "new_carry")(X0)
     if progress is None:
-        C, Y = run_record(prep.S, prep.x0, t_grid, rec, *args, band)
+        integrate_carry(prep.S, t_grid, rec, C, Y, F, math.inf, *args, band)
     else:
-        C, Y = _run_in_pieces(mod, prep, t_grid, rec, args, band, progress, opts.method, threads)
+        _run_in_pieces(integrate_carry, prep, t_grid, rec, (C, Y, F), args, band, progress)
     wall = time.perf_counter() - start
     code = int(C[C_STATUS])
     rows = int(C[C_ROWS])
@@ -329,12 +332,10 @@ def integrate_compiled(
     )
 
 
-def _run_in_pieces(mod, prep: Prepared, t_grid, rec, args, band, progress, method, threads):
+def _run_in_pieces(integrate_carry, prep: Prepared, t_grid, rec, carry, args, band, progress):
     """The driver called on pieces of the horizon, ~0.1 s of work each, with ``progress``
     after every piece; the carry (state, step size, FSAL derivative) makes it one run."""
-    new_carry = driver_entry(mod, method, "new_carry")
-    integrate_carry = driver_entry(mod, method, "integrate_carry", threads > 1)
-    C, Y, F = new_carry(mod.initial_state(prep.S, prep.x0, t_grid[0]))
+    C, Y, F = carry
     t0, t_end = float(t_grid[0]), float(t_grid[-1])
     piece = (t_end - t0) / 1000.0
     t_stop = t0
@@ -345,7 +346,7 @@ def _run_in_pieces(mod, prep: Prepared, t_grid, rec, args, band, progress, metho
         spent = time.perf_counter() - began
         progress(float(C[C_T]), t_end, int(C[C_NFEV]))
         if C[C_STATUS] != ST_OK or C[C_T] >= t_end:
-            return C, Y
+            return
         # aim at ~0.1 s per piece; grow at most 4x at a time
         piece *= min(4.0, 0.1 / spent) if spent > 0 else 4.0
         piece = max(piece, (t_end - t0) * 1e-6)

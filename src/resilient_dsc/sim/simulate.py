@@ -247,7 +247,7 @@ def compiled_cached(loop: ClosedLoop, method: str) -> bool:
     from .compiled import compile_plant
 
     mod = compile_plant(loop.plant).module
-    entry = driver_entry(mod, method, "run_record")
+    entry = driver_entry(mod, method, "integrate_carry")
     if entry.signatures:
         return True
     folder = Path(mod.__file__).parent / "__pycache__"

@@ -83,9 +83,9 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
     )
     from .head_src import _inline, _jit, _jit_parallel, _twin, math, np
     from .loop_src import _drive, _first_bad, _stepper
+    from .parallel_src import run_batch
     from .rhs_src import _rhs_call
     from .rosenbrock_src import _lu_factor, _lu_solve
-    from .runs_src import run_batch, run_record
 
 UROUND = 2.220446049250313e-16
 MS_CCMAX, MS_MAXCOR, MS_MSBP, MS_MXNCF, MS_RATIO = 0.3, 3, 20, 10, 5.0
@@ -865,9 +865,12 @@ LSODA_STEPPER = _stepper("lsoda")
 
 lsoda_carry = _twin(_drive, "lsoda_carry", _jit, **LSODA_STEPPER)
 
-# One whole run and the batch kernel: the driver's own ``run_record``/``run_batch`` compiled
-# again with the LSODA carry and stepper in place of the explicit ones (same arguments, results).
-run_record_lsoda = _twin(
-    run_record, "run_record_lsoda", _jit, new_carry=new_carry_lsoda, integrate_carry=lsoda_carry
+# The batch kernel: the driver's own ``run_batch`` compiled again with this stepper's carry
+# and step loop in place of the explicit ones (same arguments and results).
+run_batch_lsoda = _twin(
+    run_batch,
+    "run_batch_lsoda",
+    _jit_parallel,
+    new_carry=new_carry_lsoda,
+    integrate_carry=lsoda_carry,
 )
-run_batch_lsoda = _twin(run_batch, "run_batch_lsoda", _jit_parallel, run_record=run_record_lsoda)

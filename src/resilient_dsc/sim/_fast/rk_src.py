@@ -238,4 +238,5 @@ def _rk_finish(t, C, F, W, tab):
 
 
 RK_STEPPER = _stepper("rk")
+#: the step loop of the explicit pairs: a whole run, a run in pieces and each run of a batch
 integrate_carry = _twin(_drive, "integrate_carry", _jit, **RK_STEPPER)

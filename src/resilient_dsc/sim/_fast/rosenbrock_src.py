@@ -48,8 +48,8 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
     )
     from .head_src import _inline, _jit, _jit_parallel, _twin, math, np
     from .loop_src import _clip_step, _drive, _first_bad, _first_step, _stepper
+    from .parallel_src import run_batch
     from .rhs_src import _rhs, _rhs_call
-    from .runs_src import run_batch, run_record
 
 ROS_SAFETY = 0.9
 ROS_MIN_FACTOR = 0.2
@@ -351,15 +351,12 @@ ROS_STEPPER = _stepper("ros")
 
 rosenbrock_carry = _twin(_drive, "rosenbrock_carry", _jit, **ROS_STEPPER)
 
-# One whole run and the batch kernel: the driver's own ``run_record``/``run_batch`` compiled
-# again with the Rosenbrock carry and stepper (same arguments and results).
-run_record_rosenbrock = _twin(
-    run_record,
-    "run_record_rosenbrock",
-    _jit,
+# The batch kernel: the driver's own ``run_batch`` compiled again with this stepper's carry
+# and step loop in place of the explicit ones (same arguments and results).
+run_batch_rosenbrock = _twin(
+    run_batch,
+    "run_batch_rosenbrock",
+    _jit_parallel,
     new_carry=new_carry_rosenbrock,
     integrate_carry=rosenbrock_carry,
-)
-run_batch_rosenbrock = _twin(
-    run_batch, "run_batch_rosenbrock", _jit_parallel, run_record=run_record_rosenbrock
 )

@@ -1,9 +1,11 @@
-"""Whole runs, the batch kernel and the parallel twins (engine source text, not a module).
+"""The batch kernel and the parallel twins (engine source text, not a module).
 
-``run_record`` (one run into a record), ``run_one``/``_integrate`` (one call from a full
-state), ``run_batch`` (runs in parallel, metrics only: the per-run ``info`` columns ``BI_*``
-of :mod:`.contract`); the stiff steppers compile twins of ``run_record``/``run_batch`` with
-their own carry. The parallel twins at the end run the loops over subsystems on every core.
+A whole run is one call of a stepper's ``integrate_carry`` from ``new_carry(initial_state(...))``
+with ``t_stop = inf`` (the entry point of a run in pieces too: one compile serves both).
+``run_batch`` runs many in parallel (``prange`` over runs), metrics only (the per-run ``info``
+columns ``BI_*`` of :mod:`.contract`), each run one call of the step loop; the other steppers
+compile twins of it with their own carry. The parallel twins at the end run the loops over
+subsystems of one large loop on every core.
 """
 
 from typing import TYPE_CHECKING
@@ -37,72 +39,12 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
     from .rk_src import RK_STEPPER, _rk_dense_prepare, integrate_carry
 
 
-@_jit
-def run_record(S, x0, t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band):
-    """One whole run from the plant initial state ``x0`` into ``rec``; returns ``(C, Y)``."""
-    C, Y, F = new_carry(initial_state(S, x0, t_grid[0]))
-    integrate_carry(
-        S, t_grid, rec, C, Y, F, math.inf, rtol, atol, max_step, bound, max_nfev, tab, band
-    )
-    return C, Y
-
-
-@_jit
-def _integrate(S, X0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, want_u):
-    """One call from the full closed-loop state ``X0`` (e.g. a sampled-data hold interval).
-
-    Returns ``(T, Xs, U, rows, status, fail_index, fail_time, fail_value, nfev, steps,
-    rejected, y_last)``; ``U`` (rows, N) holds u_i only with ``want_u``; rows past ``rows``
-    are unused. Built on :func:`integrate_carry` (same steps).
-    """
-    N = S.layout.shape[0]
-    none = np.empty(0, dtype=np.int64)
-    every = np.arange(N) if want_u else none
-    rec = new_record(t_grid.size, store_idx.size, store_idx, every, none, none, N, 0)
-    C, Y, F = new_carry(X0)
-    integrate_carry(
-        S, t_grid, rec, C, Y, F, math.inf, rtol, atol, max_step, bound, max_nfev, tab, 0.0
-    )
-    return (
-        rec.T,
-        rec.Xs,
-        rec.U,
-        int(C[C_ROWS]),
-        int(C[C_STATUS]),
-        int(C[C_FIDX]),
-        C[C_FTIME],
-        C[C_FVAL],
-        int(C[C_NFEV]),
-        int(C[C_STEPS]),
-        int(C[C_REJ]),
-        Y,
-    )
-
-
-@_jit
-def run_one(S, x0, t_grid, store_idx, rtol, atol, max_step, bound, max_nfev, tab, want_u):
-    """One run from the plant initial state ``x0`` (controllers initialised inside); returns
-    the tuple of :func:`_integrate`."""
-    return _integrate(
-        S,
-        initial_state(S, x0, t_grid[0]),
-        t_grid,
-        store_idx,
-        rtol,
-        atol,
-        max_step,
-        bound,
-        max_nfev,
-        tab,
-        want_u,
-    )
-
-
 @_jit_parallel
 def run_batch(S, x0s, CPs, PHs, t_grid, rtol, atol, max_step, bound, max_nfev, tab, band, window):
     """Runs ``r = 0..R-1`` in parallel (prange): plant x0 ``x0s[r]``, gains ``CPs[r]``,
     sensitivity overrides ``PHs[r]`` (N, 4); per-run metrics, outcome and counters, no
-    trajectories (the metrics are accumulated while sampling the grid)."""
+    trajectories (the metrics are accumulated while sampling the grid). Each run is one call
+    of the step loop, as a whole run of ``simulate`` is."""
     R = x0s.shape[0]
     si = S.layout
     N = si.shape[0]
@@ -114,7 +56,10 @@ def run_batch(S, x0s, CPs, PHs, t_grid, rtol, atol, max_step, bound, max_nfev, t
     for r in prange(R):
         Sr = _run_system(S, CPs[r], PHs[r])
         rec = new_record(G, 0, none, none, none, none, N, ring)
-        C, Y = run_record(Sr, x0s[r], t_grid, rec, rtol, atol, max_step, bound, max_nfev, tab, band)
+        C, Y, F = new_carry(initial_state(Sr, x0s[r], t_grid[0]))
+        integrate_carry(
+            Sr, t_grid, rec, C, Y, F, math.inf, rtol, atol, max_step, bound, max_nfev, tab, band
+        )
         status = int(C[C_STATUS])
         finish_metrics(rec, int(C[C_ROWS]), status == ST_OK, Y, si, window, metrics[r])
         info[r, BI_STATUS] = status
@@ -143,4 +88,3 @@ integrate_carry_par = _twin(
     _jit_parallel,
     **{**RK_STEPPER, "_stepper_dense_prepare": _rk_dense_prepare_par, "_sample": _sample_par},
 )
-run_record_par = _twin(run_record, "run_record_par", _jit, integrate_carry=integrate_carry_par)
