@@ -41,9 +41,14 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ..requirements import formula_field
 from ..scenarios.schema import CONTROLLER_TYPES, one_line, read_toml_file
-from ..sweeps.spec import GAIN_FIELDS, RandomAxis, number_field, positive_field, relative_scenario
+from ..sweeps.spec import (
+    GAIN_FIELDS,
+    RandomAxis,
+    bound_and_formula,
+    number_field,
+    relative_scenario,
+)
 from ..tuning.spec import (
     GAIN_PATTERN,
     MAX_TRIALS,
@@ -191,19 +196,9 @@ def violation_of(value, fail) -> Violation:
     """The ``[violation]`` table: ``stable_bound`` and/or ``stl``, optional ``max_abs_u``."""
     if not isinstance(value, Mapping):
         fail("violation", "missing: a table with stable_bound or stl (and optional max_abs_u)")
-    extra = sorted(set(value) - {"stable_bound", "max_abs_u", "stl"})
-    if extra:
-        fail(f"violation.{extra[0]}", "unknown key (known: stable_bound, max_abs_u, stl)")
-    stl = formula_field(value.get("stl"), "violation.stl", fail)
-    if "stable_bound" not in value and stl is None:
-        fail(
-            "violation.stable_bound",
-            "missing: the ultimate bound every run must stay below (or an STL formula, stl)",
-        )
-    sb = value.get("stable_bound")
-    sb = None if sb is None else positive_field(sb, "violation.stable_bound", fail)
-    mu = value.get("max_abs_u")
-    mu = None if mu is None else positive_field(mu, "violation.max_abs_u", fail)
+    sb, mu, stl = bound_and_formula(
+        value, "violation", fail, "the ultimate bound every run must stay below"
+    )
     return Violation(sb, mu, stl)
 
 

@@ -354,6 +354,25 @@ def positive_field(value, fld: str, fail) -> float:
     return v
 
 
+def bound_and_formula(table: Mapping, name: str, fail, missing: str):
+    """``(stable_bound, max_abs_u, stl)`` of a requirement table ``[name]`` (tune's
+    ``[constraints]``, falsify's ``[violation]``): ``stable_bound`` or an STL formula ``stl``
+    (or both), optional ``max_abs_u``; ``missing`` says what a missing ``stable_bound`` is."""
+    from ..requirements import formula_field
+
+    extra = sorted(set(table) - {"stable_bound", "max_abs_u", "stl"})
+    if extra:
+        fail(f"{name}.{extra[0]}", "unknown key (known: stable_bound, max_abs_u, stl)")
+    stl = formula_field(table.get("stl"), f"{name}.stl", fail)
+    if "stable_bound" not in table and stl is None:
+        fail(f"{name}.stable_bound", f"missing: {missing} (or an STL formula, stl)")
+    sb = table.get("stable_bound")
+    sb = None if sb is None else positive_field(sb, f"{name}.stable_bound", fail)
+    mu = table.get("max_abs_u")
+    mu = None if mu is None else positive_field(mu, f"{name}.max_abs_u", fail)
+    return sb, mu, stl
+
+
 def _count(value, fld: str, fail, *, lo: int) -> int:
     if value is None:
         fail(fld, "missing: an integer")

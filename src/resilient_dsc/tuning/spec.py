@@ -51,6 +51,7 @@ from ..sweeps.spec import (
     AXES,
     GAIN_FIELDS,
     RandomAxis,
+    bound_and_formula,
     number_field,
     positive_field,
     relative_scenario,
@@ -451,24 +452,8 @@ def _objective(value, fail):
 def _constraints(value, fail):
     """``(stable_bound, max_abs_u, stl)``: ``stable_bound`` or an STL formula ``stl`` (or both,
     then their conjunction), optional ``max_abs_u``."""
-    from ..requirements import formula_field
-
     table = _table(value, "constraints", fail, "stable_bound = 0.05, optional max_abs_u")
-    extra = sorted(set(table) - {"stable_bound", "max_abs_u", "stl"})
-    if extra:
-        fail(f"constraints.{extra[0]}", "unknown key (known: stable_bound, max_abs_u, stl)")
-    stl = formula_field(table.get("stl"), "constraints.stl", fail)
-    if "stable_bound" not in table and stl is None:
-        fail(
-            "constraints.stable_bound",
-            "missing: every training run must end below it (or give an STL formula, stl)",
-        )
-    sb = table.get("stable_bound")
-    sb = None if sb is None else positive_field(sb, "constraints.stable_bound", fail)
-    mu = table.get("max_abs_u")
-    if mu is not None:
-        mu = positive_field(mu, "constraints.max_abs_u", fail)
-    return sb, mu, stl
+    return bound_and_formula(table, "constraints", fail, "every training run must end below it")
 
 
 def _validation(value, training_seed: int, fail):
