@@ -19,10 +19,15 @@ from dataclasses import dataclass
 from ..control import make_controller
 from ..control.gains import Gains, ProposedGains
 from ..export_c.generator import TANH2_OVER_Z, law_code
-from ..expr import variables_of
 from ._csource import comment_safe, defaults_function, fill_gains, kinds_array, model_header
 from .c_expr import emit_c, helpers_for
-from .variables import Variable, gain_parameters, parameter, state_descriptions
+from .variables import (
+    Variable,
+    derivative_variables,
+    gain_parameters,
+    parameter,
+    state_descriptions,
+)
 
 
 @dataclass(frozen=True)
@@ -60,25 +65,7 @@ def closed_loop_model(scenario, gains: list[Gains], guid: str) -> ModelSource:
     for i, c in enumerate(ctrls, 1):
         for name, text in zip(cnames[i - 1], state_descriptions(c.kind, i, c.n), strict=True):
             states.append(Variable(name, "local", "continuous", "calculated", text))
-    derivs: list[Variable] = []
-    for i, sub in enumerate(plant.subsystems, 1):
-        for j, e in enumerate(sub.psi, 1):
-            deps = {v for v in variables_of(e) if v != "t"}
-            deps.add(f"x{i}_{j + 1}" if j < sub.n else f"u{i}")
-            if f"u{i}" in deps:
-                deps.discard(f"u{i}")
-                deps.update(u_deps[i - 1])
-            derivs.append(
-                Variable(
-                    f"der(x{i}_{j})",
-                    "local",
-                    "continuous",
-                    "calculated",
-                    f"d x_{i},{j} / dt of (1)",
-                    derivative_of=f"x{i}_{j}",
-                    depends=tuple(sorted(deps)),
-                )
-            )
+    derivs = derivative_variables(plant, u_deps)
     for i in range(1, N + 1):
         for name in cnames[i - 1]:
             derivs.append(

@@ -17,11 +17,10 @@ from __future__ import annotations
 
 from collections import ChainMap
 
-from ..expr import variables_of
 from ._csource import comment_safe, defaults_function, model_header
 from .c_expr import c_number, emit_c, helpers_for
 from .closed_loop import ModelSource
-from .variables import Variable, parameter
+from .variables import Variable, derivative_variables, parameter
 
 #: default largest RK4 substep of the co-simulation interface (s)
 CS_MAX_STEP = 1e-4
@@ -48,22 +47,7 @@ def plant_model(scenario, guid: str) -> ModelSource:
                     depends=(name,),
                 )
             )
-    derivs: list[Variable] = []
-    for i, sub in enumerate(plant.subsystems, 1):
-        for j, e in enumerate(sub.psi, 1):
-            deps = {v for v in variables_of(e) if v != "t"}
-            deps.add(f"x{i}_{j + 1}" if j < sub.n else f"u{i}")
-            derivs.append(
-                Variable(
-                    f"der(x{i}_{j})",
-                    "local",
-                    "continuous",
-                    "calculated",
-                    f"d x_{i},{j} / dt of (1)",
-                    derivative_of=f"x{i}_{j}",
-                    depends=tuple(sorted(deps)),
-                )
-            )
+    derivs = derivative_variables(plant)
     inputs = [
         Variable(f"u{i}", "input", "continuous", None, f"input u_{i} of (1)", start=0.0)
         for i in range(1, N + 1)

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from ..control.gains import DominationGains, Gains, ProposedGains
+from ..expr import variables_of
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,33 @@ class GainParameters:
 
     variables: tuple[Variable, ...]
     fill: tuple[str, ...]  #: C statements with ``{g}`` (struct pointer) and ``{r}`` slots
+
+
+def derivative_variables(plant, u_depends=None) -> list[Variable]:
+    """The variables ``der(x_i,j)`` of (1), each with what it depends on: the states and inputs
+    its psi reads, and ``x_i,j+1`` (``u_i`` for the last state). ``u_depends[i-1]``: what
+    ``u_i`` stands for where it is computed inside the model (the closed loop's controller
+    states and output); None: ``u_i`` is an input."""
+    derivs: list[Variable] = []
+    for i, sub in enumerate(plant.subsystems, 1):
+        for j, e in enumerate(sub.psi, 1):
+            deps = {v for v in variables_of(e) if v != "t"}
+            deps.add(f"x{i}_{j + 1}" if j < sub.n else f"u{i}")
+            if u_depends is not None and f"u{i}" in deps:
+                deps.discard(f"u{i}")
+                deps.update(u_depends[i - 1])
+            derivs.append(
+                Variable(
+                    f"der(x{i}_{j})",
+                    "local",
+                    "continuous",
+                    "calculated",
+                    f"d x_{i},{j} / dt of (1)",
+                    derivative_of=f"x{i}_{j}",
+                    depends=tuple(sorted(deps)),
+                )
+            )
+    return derivs
 
 
 def gain_parameters(gains: Gains, i: int) -> GainParameters:
