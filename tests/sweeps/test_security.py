@@ -180,10 +180,26 @@ def tls_cluster(tmp_path_factory):
         yield client.scheduler.address, certs
 
 
+def connect_directly(address: str, security=None) -> None:
+    """A plain dask client's connection attempt, run on this thread's own event loop.
+
+    An asynchronous client starts no IO-loop thread, so the attempt cannot fail on the
+    10 s start-up allowance of such a thread on a loaded machine.
+    """
+    import asyncio
+
+    from distributed import Client
+
+    async def attempt() -> None:
+        client = await Client(address, security=security, timeout="5s", asynchronous=True)
+        await client.close()
+
+    asyncio.run(attempt())
+
+
 def test_tls_scheduler_runs_a_sweep_with_the_flags_and_refuses_strangers(
     tmp_path, tls_cluster, capsys
 ):
-    from distributed import Client
     from distributed.security import Security
 
     address, certs = tls_cluster
@@ -213,14 +229,22 @@ def test_tls_scheduler_runs_a_sweep_with_the_flags_and_refuses_strangers(
         require_encryption=True,
     )
     with pytest.raises((OSError, TimeoutError)):
-        Client(address, security=stranger, timeout="5s")
+        connect_directly(address, security=stranger)
+    # the same attempt with this cluster's own client certificate connects
+    own = Security(
+        tls_ca_file=certs["ca"],
+        tls_client_cert=certs["cert"],
+        tls_client_key=certs["key"],
+        require_encryption=True,
+    )
+    connect_directly(address, security=own)
     flags_stranger = ["--tls-ca-file", certs["ca"], "--tls-cert", other["cert"]]
     flags_stranger += ["--tls-key", other["key"]]
     assert cli_main([*base, "--out", str(tmp_path / "s"), *flags_stranger]) == 2
     assert "cannot reach a dask scheduler" in capsys.readouterr().err
     # a plain tcp client: refused
     with pytest.raises((OSError, TimeoutError, ValueError)):
-        Client(address.replace("tls://", "tcp://"), timeout="5s")
+        connect_directly(address.replace("tls://", "tcp://"))
     # half the flags: a one-line input error before any connection
     assert cli_main([*base, "--out", str(tmp_path / "c"), *flags[:2]]) == 2
     assert "--tls-cert: missing" in capsys.readouterr().err
