@@ -10,9 +10,14 @@ PYTEST_ARGS ?= -m "not slow" -n 2
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
-# one install of the package with every extra the tests and benchmarks use
+# one install of the package with every extra the tests and benchmarks use: by uv (its
+# parallel downloads take ~20 s where pip takes ~130 s on a new machine), by pip when uv
+# cannot be had
+EXTRAS := test,fast,sweep,control,tune,docs
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install -q -e ".[test,fast,sweep,control,tune,docs]"
+	( $(BIN)/python -m pip install -q uv && \
+	  $(BIN)/uv pip install -q --python $(BIN)/python -e ".[$(EXTRAS)]" ) || \
+	$(BIN)/python -m pip install -q -e ".[$(EXTRAS)]"
 	touch $@
 
 run: $(VENV)/.installed  ## reproduce the paper into out/

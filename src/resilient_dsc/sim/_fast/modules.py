@@ -32,7 +32,7 @@ from types import ModuleType
 import numba
 
 from ...control import laws
-from . import contract
+from . import contract, inline_copy
 
 CACHE_ENV = "RESILIENT_DSC_CACHE"
 
@@ -183,6 +183,7 @@ def load_module(source: str) -> ModuleType:
         with os.fdopen(fd, "w") as fh:
             fh.write(source)
         os.replace(tmp, path)
+    inline_copy.install()  # the engine's inlining copies each scope once (compile time)
     spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
