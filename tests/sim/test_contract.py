@@ -146,3 +146,44 @@ def test_fault_health_is_one_function_for_both_loops():
         assert np.array_equal(py, [compiled(row, float(t)) for t in ts]), f
         assert py.min() < 1.0  # the fault acts on this grid
     assert fault_health(np.zeros(len(contract.FAULT_COLUMNS)), 0.3) == 1.0
+
+
+@pytest.mark.parametrize("n", [1, 4, 45])
+def test_lsoda_work_views_tile_its_carry_exactly(n):
+    """Every LSODA array is a view of its own stretch of ``F``, at the documented length,
+    and together they cover ``F`` to its last element (run as plain Python: the layout and
+    the work are read by name, never by position)."""
+    pytest.importorskip("numba")
+    mod = modules.engine_module()
+    L = mod._ms_layout.py_func(n)
+    assert isinstance(L, contract.LsodaLayout)
+    lengths = {
+        "yh": 13 * n, "P": n * n, "piv": n, "ewt": n, "savf": n, "acor": n,
+        "elco": 12 * 13, "tesco": 12 * 3, "el": 13, "cm1": 12, "cm2": 5,
+    }  # fmt: skip
+    starts = [getattr(L, name) for name in lengths] + [L.size]
+    assert starts[0] == 0 and np.diff(starts).tolist() == list(lengths.values())
+    F = np.arange(L.size, dtype=float)
+    W = mod._lsoda_work.py_func(None, n, F, None)
+    assert isinstance(W, contract.LsodaWork)
+    covered = np.zeros(L.size, dtype=int)
+    for name, length in lengths.items():
+        view = W.pivf if name == "piv" else getattr(W, name)
+        assert view.size == length, name
+        assert np.shares_memory(view, F), name
+        covered[int(view.flat[0]) : int(view.flat[0]) + length] += 1
+    assert (covered == 1).all()  # no gap, no overlap, nothing past the end
+    assert W.piv.dtype == np.int64 and W.ys.size == n and W.bad.size == 3
+
+
+def test_every_stepper_work_is_a_named_record():
+    pytest.importorskip("numba")
+    mod = modules.engine_module()
+    S = None
+    n = 3
+    tab = tableau_record("RK45")
+    assert isinstance(mod._rk_work.py_func(S, n, np.zeros(n), tab), contract.RKWork)
+    tab = tableau_record("ROS34PW2")
+    W = mod._ros_work.py_func(S, n, np.zeros(n + n * n + n), tab)
+    assert isinstance(W, contract.RosenbrockWork)
+    assert W.J.shape == (n, n) and W.f.size == n and W.ft.size == n

@@ -322,6 +322,65 @@ class MultistepTableau(NamedTuple):
 TABLEAU_RECORDS = (RKTableau, RosenbrockTableau, MultistepTableau)
 
 
+# ----------------------------------------------------------------------- stepper work
+# What a stepper's ``_<prefix>_work`` returns (``W``, built once per call of the step loop,
+# read by name by its other six functions): views of the carry ``F`` and scratch arrays.
+class RKWork(NamedTuple):
+    """The explicit pairs' work (``_rk_work``): nothing of it is carried in ``F``."""
+
+    K: Any  #: (stages + 1 + extra, n) the stages (DOP853: and its dense-output stages)
+    Q: Any  #: (rows, n) the dense-output coefficients of the last step
+
+
+class RosenbrockWork(NamedTuple):
+    """ROS34PW2's work (``_ros_work``); ``F = [f (n), J (n n, row-major), df/dt (n)]``."""
+
+    f: Any  #: (n,) f(t, y) at the current point (a view of ``F``)
+    J: Any  #: (n, n) the Jacobian approximation W of the W-method (a view of ``F``)
+    ft: Any  #: (n,) df/dt (a view of ``F``)
+    M: Any  #: (n, n) the LU of I / (h gamma) - J
+    piv: Any  #: (n,) its pivots
+    U: Any  #: (stages, n) the stage increments
+    K: Any  #: (n,) a stage's right-hand side
+    fnew: Any  #: (n,) f at the new point
+
+
+class LsodaLayout(NamedTuple):
+    """Where LSODA's arrays start in its carry ``F`` (``_ms_layout(n)``), and ``F``'s size."""
+
+    yh: int  #: the Nordsieck history (13 n, 13 rows of n)
+    P: int  #: the LU of P = I - h el0 J (n n)
+    piv: int  #: its pivots, as floats (n)
+    ewt: int  #: the inverse error weights (n)
+    savf: int  #: f at the predicted point (n)
+    acor: int  #: the accumulated correction (n)
+    elco: int  #: the method coefficients (12 x 13)
+    tesco: int  #: the test constants (12 x 3)
+    el: int  #: the current order's coefficients (13)
+    cm1: int  #: the Adams stability constants (12)
+    cm2: int  #: the BDF ones (5)
+    size: int  #: the length of ``F``
+
+
+class LsodaWork(NamedTuple):
+    """LSODA's work (``_lsoda_work``): views of ``F`` at :class:`LsodaLayout`, and scratch."""
+
+    yh: Any  #: (13, n)
+    P: Any  #: (n, n)
+    pivf: Any  #: (n,) the pivots as kept in ``F``
+    piv: Any  #: (n,) the pivots as integers (written back to ``pivf`` at the end)
+    ewt: Any
+    savf: Any
+    acor: Any
+    elco: Any  #: (12, 13)
+    tesco: Any  #: (12, 3)
+    el: Any  #: (13,)
+    cm1: Any  #: (12,)
+    cm2: Any  #: (5,)
+    ys: Any  #: (n,) the corrector's iterate (stoda's y)
+    bad: Any  #: (3,) a non-finite derivative: index, time, value
+
+
 # ----------------------------------------------------------------------------- outputs
 class Record(NamedTuple):
     """The output record ``rec`` of one run (``new_record``; rows past ``C[C_ROWS]`` unused):

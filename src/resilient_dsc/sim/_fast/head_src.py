@@ -13,7 +13,14 @@ import numpy as np  # noqa: F401
 from numba import prange  # noqa: F401
 
 # names for the later sources (their preludes import them from here)
-from resilient_dsc.sim._fast.contract import Record, SampledRows  # noqa: F401
+from resilient_dsc.sim._fast.contract import (  # noqa: F401
+    LsodaLayout,
+    LsodaWork,
+    Record,
+    RKWork,
+    RosenbrockWork,
+    SampledRows,
+)
 from resilient_dsc.sim._fast.jitlaws import (  # noqa: F401
     domination_init,
     domination_rhs,

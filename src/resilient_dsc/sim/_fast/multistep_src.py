@@ -81,7 +81,7 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         ST_SMALL_STEP,
         ST_TOO_ACCURATE,
     )
-    from .head_src import _inline, _jit, _jit_parallel, _twin, math, np
+    from .head_src import LsodaLayout, LsodaWork, _inline, _jit, _jit_parallel, _twin, math, np
     from .loop_src import _drive, _first_bad, _stepper
     from .parallel_src import run_batch
     from .rhs_src import _rhs_call
@@ -94,7 +94,8 @@ MS_COLS = 13
 
 @_jit
 def _ms_layout(n):
-    """Offsets of the pieces of ``F`` (see the module docstring) and its length."""
+    """Where the pieces of ``F`` start (see the module docstring) and its size: a
+    :class:`~.contract.LsodaLayout`."""
     o_yh = 0
     o_p = o_yh + MS_COLS * n
     o_piv = o_p + n * n
@@ -106,13 +107,16 @@ def _ms_layout(n):
     o_el = o_tesco + 12 * 3
     o_cm1 = o_el + 13
     o_cm2 = o_cm1 + 12
-    return o_yh, o_p, o_piv, o_ewt, o_savf, o_acor, o_elco, o_tesco, o_el, o_cm1, o_cm2 + 5
+    size = o_cm2 + 5
+    return LsodaLayout(
+        o_yh, o_p, o_piv, o_ewt, o_savf, o_acor, o_elco, o_tesco, o_el, o_cm1, o_cm2, size
+    )
 
 
 @_jit
 def new_carry_lsoda(X0):
     """Carry ``(C, Y, F)`` of an LSODA run from the full closed-loop state ``X0``."""
-    return _carry_slots(LSODA_CARRY_SIZE), X0.copy(), np.zeros(_ms_layout(X0.size)[10])
+    return _carry_slots(LSODA_CARRY_SIZE), X0.copy(), np.zeros(_ms_layout(X0.size).size)
 
 
 @_jit
@@ -717,26 +721,24 @@ def _ms_stoda(C, yh, y, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1,
 @_inline
 def _lsoda_work(S, n, F, tab):
     """Views of LSODA's arrays in the carry ``F``, the pivots, and the corrector's scratch."""
-    o_yh, o_p, o_piv, o_ewt, o_savf, o_acor, o_elco, o_tesco, o_el, o_cm1, o_cm2 = _ms_layout(n)
-    yh = F[o_yh:o_p].reshape((MS_COLS, n))
-    P = F[o_p:o_piv].reshape((n, n))
-    pivf = F[o_piv:o_ewt]
+    L = _ms_layout(n)
+    pivf = F[L.piv : L.ewt]
     piv = np.zeros(n, dtype=np.int64)
     for i in range(n):
         piv[i] = int(pivf[i])
-    return (
-        yh,
-        P,
+    return LsodaWork(
+        F[L.yh : L.P].reshape((MS_COLS, n)),
+        F[L.P : L.piv].reshape((n, n)),
         pivf,
         piv,
-        F[o_ewt:o_savf],
-        F[o_savf:o_acor],
-        F[o_acor:o_elco],
-        F[o_elco:o_tesco].reshape((12, 13)),
-        F[o_tesco:o_el].reshape((12, 3)),
-        F[o_el:o_cm1],
-        F[o_cm1:o_cm2],
-        F[o_cm2 : o_cm2 + 5],
+        F[L.ewt : L.savf],
+        F[L.savf : L.acor],
+        F[L.acor : L.elco],
+        F[L.elco : L.tesco].reshape((12, 13)),
+        F[L.tesco : L.el].reshape((12, 3)),
+        F[L.el : L.cm1],
+        F[L.cm1 : L.cm2],
+        F[L.cm2 : L.size],
         np.empty(n),  # the corrector's iterate (stoda's y)
         np.empty(3),  # a non-finite derivative: index, time, value
     )
@@ -745,7 +747,7 @@ def _lsoda_work(S, n, F, tab):
 @_inline
 def _lsoda_start(t, t_end, y, ytmp, C, F, W, S, u, phi, rtol, atol, max_step, tab):
     """LSODA's start (``lsoda`` block c): order 1 Adams, the initial derivative, first step."""
-    yh, P, pivf, piv, ewt, savf, acor, elco, tesco, el, cm1, cm2, ys, bad = W
+    yh, ewt = W.yh, W.ewt
     n = y.size
     calls = 0
     status, fidx, ftime, fval = ST_OK, -1, math.nan, math.nan
@@ -790,7 +792,19 @@ def _lsoda_step(
     t, t_end, y, ynew, ytmp, h_abs, nfev, max_nfev, C, F, W, S, u, phi, rtol, atol, max_step, tab
 ):
     """One LSODA step (``lsoda`` blocks d, e and ``stoda``), never past the horizon."""
-    yh, P, pivf, piv, ewt, savf, acor, elco, tesco, el, cm1, cm2, ys, bad = W
+    yh = W.yh
+    P = W.P
+    piv = W.piv
+    ewt = W.ewt
+    savf = W.savf
+    acor = W.acor
+    elco = W.elco
+    tesco = W.tesco
+    el = W.el
+    cm1 = W.cm1
+    cm2 = W.cm2
+    ys = W.ys
+    bad = W.bad
     sm1 = tab.sm1
     n = y.size
     tcrit = t_end
@@ -841,7 +855,7 @@ def _lsoda_dense_prepare(t, t_new, y, ynew, ytmp, C, F, W, S, u, phi, tab):
 @_inline
 def _lsoda_dense(tg, t, t_new, y, ynew, out, C, F, W, tab):
     """The Nordsieck interpolant at ``tg`` (``intdy``, k = 0)."""
-    _ms_interp(tg, C, W[0], out)
+    _ms_interp(tg, C, W.yh, out)
 
 
 @_inline
@@ -853,8 +867,7 @@ def _lsoda_accepted(y, C, F, W, tab):
 @_inline
 def _lsoda_finish(t, C, F, W, tab):
     """The pivots back into ``F`` and the time reached."""
-    pivf = W[2]
-    piv = W[3]
+    pivf, piv = W.pivf, W.piv
     for i in range(piv.size):
         pivf[i] = piv[i]
     C[L_TREP] = t

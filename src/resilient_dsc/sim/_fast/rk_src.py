@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
     from .contract import ST_NONFINITE, ST_OK, ST_SMALL_STEP
-    from .head_src import _inline, _jit, _twin, math, np, prange
+    from .head_src import RKWork, _inline, _jit, _twin, math, np, prange
     from .loop_src import _clip_step, _drive, _first_bad, _first_step, _stepper
     from .rhs_src import _rhs, _rhs_call
 
@@ -45,13 +45,13 @@ def _rk_work(S, n, F, tab):
     n_extra = AX.shape[0] if dop else 0
     K = np.empty((n_stages + 1 + n_extra, n))
     Q = np.empty((max(P.shape[1], DD.shape[0] + 3), n))
-    return K, Q
+    return RKWork(K, Q)
 
 
 @_inline
 def _rk_start(t, t_end, y, ytmp, C, F, W, S, u, phi, rtol, atol, max_step, tab):
     """f(t0, y0) into ``F`` and SciPy's initial step."""
-    K, Q = W
+    K = W.K
     return _first_step(t, t_end, y, F, K[1], ytmp, S, u, phi, rtol, atol, max_step, tab.error_order)
 
 
@@ -69,7 +69,7 @@ def _rk_step(
     E5 = tab.E5
     n_stages = tab.n_stages
     err_order = tab.error_order
-    K, Q = W
+    K = W.K
     f = F
     n = y.size
     exponent = -1.0 / (err_order + 1.0)
@@ -159,7 +159,7 @@ def _rk_dense_prepare(t, t_new, y, ynew, ytmp, C, F, W, S, u, phi, tab):
     AX = tab.AX
     CX = tab.CX
     n_stages = tab.n_stages
-    K, Q = W
+    K, Q = W.K, W.Q
     n = y.size
     h = t_new - t
     calls = 0
@@ -196,7 +196,7 @@ def _rk_dense(tg, t, t_new, y, ynew, out, C, F, W, tab):
     dop = tab.dop
     P = tab.P
     DD = tab.D
-    K, Q = W
+    Q = W.Q
     n = y.size
     h = t_new - t
     x = (tg - t) / h
@@ -225,7 +225,7 @@ def _rk_dense(tg, t, t_new, y, ynew, out, C, F, W, tab):
 @_inline
 def _rk_accepted(y, C, F, W, tab):
     """FSAL: the last stage is f at the new point."""
-    K, Q = W
+    K = W.K
     n_stages = tab.n_stages
     for q in prange(y.size):
         F[q] = K[n_stages, q]

@@ -46,7 +46,7 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         ST_OK,
         ST_SMALL_STEP,
     )
-    from .head_src import _inline, _jit, _jit_parallel, _twin, math, np
+    from .head_src import RosenbrockWork, _inline, _jit, _jit_parallel, _twin, math, np
     from .loop_src import _clip_step, _drive, _first_bad, _first_step, _stepper
     from .parallel_src import run_batch
     from .rhs_src import _rhs, _rhs_call
@@ -176,13 +176,13 @@ def _ros_work(S, n, F, tab):
     U = np.empty((ns, n))
     K = np.empty(n)
     fnew = np.empty(n)
-    return f, Wj, ft, M, piv, U, K, fnew
+    return RosenbrockWork(f, Wj, ft, M, piv, U, K, fnew)
 
 
 @_inline
 def _ros_start(t, t_end, y, ytmp, C, F, W, S, u, phi, rtol, atol, max_step, tab):
     """f(t0, y0) and SciPy's initial step (as the explicit pairs)."""
-    f, Wj, ft, M, piv, U, K, fnew = W
+    f, K = W.f, W.K
     return _first_step(t, t_end, y, f, K, ytmp, S, u, phi, rtol, atol, max_step, tab.error_order)
 
 
@@ -200,7 +200,14 @@ def _ros_step(
     gi = tab.g
     gamma = tab.gamma
     err_order = tab.error_order
-    f, Wj, ft, M, piv, U, K, fnew = W
+    f = W.f
+    Wj = W.J
+    ft = W.ft
+    M = W.M
+    piv = W.piv
+    U = W.U
+    K = W.K
+    fnew = W.fnew
     ns = mw.size
     n = y.size
     exponent = -1.0 / (err_order + 1.0)
@@ -318,7 +325,7 @@ def _ros_dense_prepare(t, t_new, y, ynew, ytmp, C, F, W, S, u, phi, tab):
 @_inline
 def _ros_dense(tg, t, t_new, y, ynew, out, C, F, W, tab):
     """Cubic Hermite of (y, f) at both ends of the step, at ``tg``."""
-    f, Wj, ft, M, piv, U, K, fnew = W
+    f, fnew = W.f, W.fnew
     h = t_new - t
     x = (tg - t) / h
     xm = 1.0 - x
@@ -333,7 +340,7 @@ def _ros_dense(tg, t, t_new, y, ynew, out, C, F, W, tab):
 @_inline
 def _ros_accepted(y, C, F, W, tab):
     """f at the new point becomes the next step's first stage; W ages by one step."""
-    f, Wj, ft, M, piv, U, K, fnew = W
+    f, fnew = W.f, W.fnew
     for q in range(y.size):
         f[q] = fnew[q]
     age = C[C_JAGE] + 1.0

@@ -33,7 +33,8 @@ STEPPER_PARTS = ("work", "start", "step", "dense_prepare", "dense", "accepted", 
 
 
 def _stepper_work(S, n, F, tab):
-    """-> ``W``, the method's work arrays (views of the carry ``F`` and scratch)."""
+    """-> ``W``, the method's work arrays (views of the carry ``F`` and scratch): its named
+    record in :mod:`.contract` (``RKWork``, ``RosenbrockWork``, ``LsodaWork``), read by field."""
     raise NotImplementedError
 
 
