@@ -34,9 +34,18 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
     )
     from .head_src import _inline, _jit, _jit_parallel, _twin, math, np, prange
     from .loop_src import _drive
+    from .plant_eval_src import psi_all
     from .record_src import _sample, _window_rows, finish_metrics, new_record
-    from .rhs_src import _outputs_call, _rhs_call, _run_system, initial_state
-    from .rk_src import RK_STEPPER, _rk_dense_prepare, integrate_carry
+    from .rhs_src import (
+        _controllers,
+        _outputs,
+        _outputs_call,
+        _rhs,
+        _rhs_call,
+        _run_system,
+        initial_state,
+    )
+    from .rk_src import RK_STEPPER, _rk_dense_prepare, _rk_step, integrate_carry
 
 
 @_jit_parallel
@@ -72,13 +81,18 @@ def run_batch(S, x0s, CPs, PHs, t_grid, rtol, atol, max_step, bound, max_nfev, t
     return metrics, info
 
 
-# Parallel twins for loops of many subsystems: the functions that inline ``_rhs``/``_outputs``
-# compiled again with ``parallel=True``, so their ``prange`` loops over subsystems (controllers,
-# the generated psi/phi loops) run on every core; their callers are serial twins that call
-# them. Compiled only when used (see sim/compiled.py ``parallel_threads``).
-_rhs_call_par = _twin(_rhs_call, "_rhs_call_par", _jit_parallel)
-_outputs_call_par = _twin(_outputs_call, "_outputs_call_par", _jit_parallel)
+# Parallel twins for loops of many subsystems: the plant's psi and the controllers compiled
+# again with ``parallel=True`` (their ``prange`` loops over subsystems run on every core), the
+# RHS and outputs calling them, and the step loop whose RK stages (``prange`` over states) call
+# those. Compiled only when used (see sim/compiled.py ``parallel_threads``).
+psi_all_par = _twin(psi_all, "psi_all_par", _jit_parallel)
+_controllers_par = _twin(_controllers, "_controllers_par", _jit_parallel)
+_outputs_par = _twin(_outputs, "_outputs_par", _inline, _controllers=_controllers_par)
+_rhs_par = _twin(_rhs, "_rhs_par", _inline, _outputs=_outputs_par, psi_all=psi_all_par)
+_rhs_call_par = _twin(_rhs_call, "_rhs_call_par", _jit, _rhs=_rhs_par)
+_outputs_call_par = _twin(_outputs_call, "_outputs_call_par", _jit, _outputs=_outputs_par)
 _sample_par = _twin(_sample, "_sample_par", _jit, _outputs_call=_outputs_call_par)
+_rk_step_par = _twin(_rk_step, "_rk_step_par", _inline, _rhs=_rhs_par)
 _rk_dense_prepare_par = _twin(
     _rk_dense_prepare, "_rk_dense_prepare_par", _inline, _rhs_call=_rhs_call_par
 )
@@ -86,5 +100,10 @@ integrate_carry_par = _twin(
     _drive,
     "integrate_carry_par",
     _jit_parallel,
-    **{**RK_STEPPER, "_stepper_dense_prepare": _rk_dense_prepare_par, "_sample": _sample_par},
+    **{
+        **RK_STEPPER,
+        "_stepper_step": _rk_step_par,
+        "_stepper_dense_prepare": _rk_dense_prepare_par,
+        "_sample": _sample_par,
+    },
 )

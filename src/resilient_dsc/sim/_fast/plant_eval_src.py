@@ -19,8 +19,10 @@ The scratch ``stk`` holds first the *trig table* (every ``sin x_k``/``cos x_k`` 
 reads, computed once per call by :func:`_trig_table`), then one slice of ``depth`` slots per
 member (its stack, then its registers: the members of a group may run in parallel in the
 driver's twins); its last ``members + 2`` slots are the driver's phi cache (``_phi``).
-The dispatch is one flat ``if`` chain over every opcode, inlined where ``psi_all`` is (the
-RHS); ``phi_all`` is a real call, compiled once.
+The dispatch is one flat ``if`` chain over every opcode. ``psi_all`` and ``phi_all`` are
+real calls, each compiled once for the engine (``psi_all_par`` is the parallel twin of
+``psi_all``): inlined at each of the engine's RHS sites, the machine cost more compile time
+than a call costs at run time.
 """
 
 from typing import TYPE_CHECKING
@@ -272,7 +274,7 @@ def _trig_table(x, it, meta, stk):
     return base
 
 
-@_inline
+@_jit
 def psi_all(t, x, u, out, it, ft, meta, stk):
     """``out[k] = psi_k(t, x, u)`` for every member of every group (overwrites ``out``);
     ``stk`` holds the trig table and a slice for every member of the largest group
@@ -286,7 +288,7 @@ def psi_all(t, x, u, out, it, ft, meta, stk):
         n_ops, depth = meta[s, META_NOPS], meta[s, META_DEPTH]
         const = n_ops == 1 and it[po] == OP_PUSH_P  # one parameter (psi_{i,1} = 0 ...): no program
         a = it[po + 1]
-        for r in prange(M):  # parallel in the *_par twins
+        for r in prange(M):  # parallel in the twin psi_all_par
             k = io + r * stride
             q = fo + r * npar
             if const:

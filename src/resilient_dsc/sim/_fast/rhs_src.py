@@ -143,8 +143,12 @@ def _phi(t, S, phi):
 def _law_of(S, i, y, s, ds):
     """u_i of controller ``i`` at its state ``s`` and measurement ``y``; writes d s/dt into
     ``ds`` (the controller's gains are its slice of ``CP``: ``CP_*`` of the contract)."""
-    si = S.layout
-    CP = S.controller_params
+    return _law_at(S.layout, S.controller_params, i, y, s, ds)
+
+
+@_inline
+def _law_at(si, CP, i, y, s, ds):
+    """:func:`_law_of` from the layout ``si`` and the parameters ``CP`` alone."""
     n = si[i, LY_N]
     o = si[i, LY_CP]
     if si[i, LY_KIND] == KIND_DSC:
@@ -199,14 +203,17 @@ def _law_init_of(S, i, y0, s):
         domination_init(n, CP[xhat0 : o + CP_DOM_END_N * n + CP_DOM_END_C], s)
 
 
-@_inline
-def _controllers(X, dX, S, u, phi):
-    """u_i and d(controller state)/dt for every subsystem, from y_i = phi_i x_{i,1} only."""
-    si = S.layout
-    for i in prange(si.shape[0]):  # parallel in the *_par twins
+@_jit
+def _controllers(X, dX, si, CP, u, phi):
+    """u_i and d(controller state)/dt for every subsystem, from y_i = phi_i x_{i,1} only.
+
+    A real call, compiled once (with the laws inlined in its loop): the call costs less at
+    run time than inlining it at each of the engine's RHS sites costs compile time (its
+    ``prange`` runs on every core in the twin ``_controllers_par``)."""
+    for i in prange(si.shape[0]):
         a = si[i, LY_CSTART]
         e = si[i, LY_CEND]
-        u[i] = _law_of(S, i, phi[i] * X[si[i, LY_PLANT]], X[a:e], dX[a:e])
+        u[i] = _law_at(si, CP, i, phi[i] * X[si[i, LY_PLANT]], X[a:e], dX[a:e])
 
 
 @_inline
@@ -216,7 +223,7 @@ def _outputs(t, X, dX, S, u, phi):
     _phi(t, S, phi)
     hold = S.hold
     if hold[HOLD_ON] == 0.0:
-        _controllers(X, dX, S, u, phi)
+        _controllers(X, dX, S.layout, S.controller_params, u, phi)
     else:  # sampled-data hold: u_i held, controller states frozen between samples
         si = S.layout
         for k in range(si[0, LY_CSTART], si[si.shape[0] - 1, LY_CEND]):
