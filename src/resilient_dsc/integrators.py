@@ -7,7 +7,7 @@ and entry points, its dense-LU size limit and whether the sampled-data loop inte
 hold intervals with it. Every reader asks it: the scenario's ``[solver]`` table, the sweep,
 tune and falsify specs, ``run --method``, the automatic choice, both backends and the
 documentation's method table (``docs/methods.md``, checked against this module by a test).
-A reader that runs only some methods (a many-run job needs the compiled batch kernel) filters
+A reader that runs only some methods (a many-run job needs the compiled engine) filters
 by a capability (:func:`method_names`), never by a list of its own.
 
 Plain Python, below every other module (no SciPy, no Numba, no project import), so the
@@ -37,17 +37,14 @@ STEPPER_ENTRIES: dict[str, dict[str, str]] = {
     "rk": {  # the explicit pairs (rk_src)
         "new_carry": "new_carry",
         "integrate_carry": "integrate_carry",
-        "run_batch": "run_batch",
     },
     "rosenbrock": {  # Rosenbrock-W (rosenbrock_src)
         "new_carry": "new_carry_rosenbrock",
         "integrate_carry": "rosenbrock_carry",
-        "run_batch": "run_batch_rosenbrock",
     },
     "lsoda": {  # Adams/BDF (multistep_src)
         "new_carry": "new_carry_lsoda",
         "integrate_carry": "lsoda_carry",
-        "run_batch": "run_batch_lsoda",
     },
 }
 #: steppers whose entry points have a parallel twin (``<name>_par``: loops over subsystems on
@@ -90,7 +87,7 @@ class Method:
 
     @property
     def compiled(self) -> bool:
-        """The compiled engine runs it (every compiled stepper also has the batch kernel)."""
+        """The compiled engine runs it (every compiled stepper also runs a batch)."""
         return self.stepper is not None
 
     def has(self, capability: str) -> bool:
@@ -236,7 +233,7 @@ def reference_solver(name: str):
 
 def driver_entry(module, method: str, name: str, parallel: bool = False):
     """The generated engine module's function for entry point ``name`` (``new_carry``,
-    ``integrate_carry``, ``run_batch``) of ``method``: the one method dispatch; ``parallel``:
+    ``integrate_carry``) of ``method``: the one method dispatch; ``parallel``:
     its twin whose loops over subsystems run on every core (where the stepper has one)."""
     stepper = get_method(method).stepper
     if stepper is None:

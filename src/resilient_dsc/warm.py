@@ -16,17 +16,11 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 
 def _explicit() -> None:
-    """One run, a run in pieces (progress) and the single-call entry point (RK45)."""
+    """RK45: one run and a run in pieces (a batch runs the same entry points)."""
     from .front import simulate
 
     simulate("example2", backend="compiled", method="RK45", horizon=0.05)
     simulate("example2", backend="compiled", method="RK45", horizon=0.05, progress=lambda *a: 0)
-
-
-def _batch() -> None:
-    from .sim.batch import simulate_batch
-
-    simulate_batch("example2", [{}], method="RK45", horizon=0.05)
 
 
 def _sampled() -> None:
@@ -36,22 +30,19 @@ def _sampled() -> None:
 
 
 def _stiff() -> None:
+    """ROS34PW2: one run and a run in pieces."""
     from .front import simulate
-    from .sim.batch import simulate_batch
 
     simulate("example2", backend="compiled", method="ROS34PW2", horizon=0.05)
     simulate("example2", backend="compiled", method="ROS34PW2", horizon=0.05, progress=lambda *a: 0)
-    simulate_batch("example2", [{}], method="ROS34PW2", horizon=0.05)
 
 
 def _multistep() -> None:
-    """LSODA: one run, a run in pieces and the batch kernel."""
+    """LSODA: one run and a run in pieces."""
     from .front import simulate
-    from .sim.batch import simulate_batch
 
     simulate("example2", backend="compiled", method="LSODA", horizon=0.05)
     simulate("example2", backend="compiled", method="LSODA", horizon=0.05, progress=lambda *a: 0)
-    simulate_batch("example2", [{}], method="LSODA", horizon=0.05)
 
 
 def _parallel() -> None:
@@ -66,13 +57,12 @@ WARM_JOBS: dict[str, Callable[[], None]] = {
     "explicit": _explicit,
     "stiff": _stiff,
     "multistep": _multistep,
-    "batch": _batch,
     "sampled": _sampled,
     "parallel": _parallel,
 }
 #: the jobs :func:`warm_engine` runs by default: all but the parallel twins, which only loops
 #: of at least ``PARALLEL_MIN_STATES`` states run (``warm_engine(["parallel"])`` compiles them)
-DEFAULT_JOBS = ("explicit", "stiff", "multistep", "batch", "sampled")
+DEFAULT_JOBS = ("explicit", "stiff", "multistep", "sampled")
 
 
 def _timed(name: str) -> tuple[str, float]:

@@ -131,12 +131,12 @@ def test_warm_engine_runs_its_jobs_and_refuses_unknown_ones():
     from resilient_dsc.warm import DEFAULT_JOBS, WARM_JOBS, warm_engine
 
     said = []
-    out = warm_engine(["batch"], processes=1, progress=said.append)
-    assert list(out) == ["batch"] and out["batch"] > 0
-    assert said == [f"engine: batch ready in {out['batch']:.1f} s"]
+    out = warm_engine(["sampled"], processes=1, progress=said.append)
+    assert list(out) == ["sampled"] and out["sampled"] > 0
+    assert said == [f"engine: sampled ready in {out['sampled']:.1f} s"]
     with pytest.raises(ValueError, match="unknown warm-up job"):
         warm_engine(["nope"])
-    assert {"explicit", "batch", "sampled", "stiff", "parallel"} <= set(WARM_JOBS)
+    assert {"explicit", "multistep", "sampled", "stiff", "parallel"} <= set(WARM_JOBS)
     assert set(DEFAULT_JOBS) == set(WARM_JOBS) - {"parallel"}  # the twins: large loops only
 
 

@@ -48,7 +48,7 @@ def test_every_entry_resolves_on_its_backends():
         if m.compiled:
             assert len(tableau(m.name)) > 0
     names = {frozenset(e) for e in STEPPER_ENTRIES.values()}
-    assert names == {frozenset(("new_carry", "integrate_carry", "run_batch"))}
+    assert names == {frozenset(("new_carry", "integrate_carry"))}
     with pytest.raises(InputError, match="compiled backend only"):
         reference_solver("ROS34PW2")
 

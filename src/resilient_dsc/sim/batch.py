@@ -17,9 +17,10 @@ A *variation* is a dict; every key is optional (``{}`` is the scenario itself):
                     ``phi_amplitude``
 ==================  ========================================================================
 
-With ``backend="compiled"`` the runs go to one Numba ``prange`` loop over all cores
-(``workers`` threads), each run integrating the closed loop and reducing its own trajectory to
-the metrics of :meth:`SimulationResult.summary` inside compiled code: no trajectory is kept, so
+With ``backend="compiled"`` the runs go to ``workers`` threads (all cores), each run a whole
+run of the compiled engine (:func:`~resilient_dsc.sim.compiled.run_batch`: the entry points
+:func:`simulate` calls, so a batch compiles nothing more) reducing its own trajectory to the
+metrics of :meth:`SimulationResult.summary` inside compiled code: no trajectory is kept, so
 memory stays flat (a ring of 10^4 pendulums needs a few hundred MB). ``backend="reference"``
 runs the same variations one by one through :func:`~resilient_dsc.simulate` (for checks).
 ``return_trajectories=True`` runs each variation through ``simulate`` and also returns its
@@ -40,7 +41,6 @@ import numpy as np
 from ..control import DominationGains, GainError, Gains, ProposedGains
 from ..errors import InputError
 from ..expr import Binary, Call, Expr, Num, Var
-from ..integrators import driver_entry
 from ..scenarios import Scenario, load_scenario
 from ._fast.contract import (
     BI_FIDX,
@@ -76,13 +76,12 @@ from .choice import (
 from .choice import PROBE_MIN_RUNS as PROBE_MIN_RUNS
 from .choice import PROBE_RUNS as PROBE_RUNS
 from .options import SolverOptions
-from .result import SETTLING_THRESHOLD, STATUS_MESSAGES, ULTIMATE_WINDOW
+from .result import STATUS_MESSAGES
 from .simulate import BACKENDS, require_ideal, resolve_gains, run_loop, run_settings
 
 VARIATION_KEYS = ("x0", "x0_scale", "gains", "phi_amplitude", "phi_sine")
 SINE_KEYS = ("amplitude", "frequency", "phase")
-CHUNK = 256  #: runs per compiled call when progress is shown (reported between chunks)
-RUNS_PER_GRAB = 1  #: runs a thread of the batch kernel takes at a time (dynamic scheduling)
+CHUNK = 256  #: progress is reported every this many finished runs
 
 
 # ----------------------------------------------------------------------------- variations
@@ -455,7 +454,7 @@ def _one_by_one(
 
 def _compiled(scenario, variations, controller, workers, grid, opts, progress) -> list[dict]:
     try:
-        from .compiled import driver_args, prepare
+        from .compiled import prepare, run_batch
     except ImportError as exc:
         raise InputError(
             f"backend: 'compiled' needs Numba ({exc}); install it with "
@@ -463,7 +462,6 @@ def _compiled(scenario, variations, controller, workers, grid, opts, progress) -
         ) from None
 
     base = resolve_gains(scenario, controller)
-    args = driver_args(opts)
     prep = prepare(scenario.plant, base)
     N, R = scenario.N, len(variations)
     kinds = [type(g) for g in base]
@@ -488,43 +486,21 @@ def _compiled(scenario, variations, controller, workers, grid, opts, progress) -
             seen[id(over)] = (over, CPs[k])
         x0s[k] = np.concatenate([np.asarray(x, float) for x in variation_x0(scenario, var, k)])
         PHs[k] = variation_overrides(N, var, k)
-    mod = prep.plant.module
-    S = prep.S
     import numba
 
-    old_threads = numba.get_num_threads()
-    if workers is not None:
-        if not 1 <= int(workers) <= numba.config.NUMBA_NUM_THREADS:
-            raise ValueError(
-                f"workers must be in 1..{numba.config.NUMBA_NUM_THREADS}, got {workers}"
-            )
-        numba.set_num_threads(int(workers))
-    metrics = np.empty((R, N, 5))
-    info = np.empty((R, 7))
+    if workers is None:
+        workers = numba.get_num_threads()
+    elif not 1 <= int(workers) <= numba.config.NUMBA_NUM_THREADS:
+        raise ValueError(f"workers must be in 1..{numba.config.NUMBA_NUM_THREADS}, got {workers}")
     start = time.perf_counter()
-    step = CHUNK if progress else max(R, 1)  # one call (one barrier) unless progress is shown
-    try:
-        # runs go to the threads one at a time as they free up, not in equal contiguous
-        # blocks: one slow run (stiff or unstable gains) no longer holds its block's thread
-        with numba.parallel_chunksize(RUNS_PER_GRAB):
-            for a in range(0, R, step):
-                b = min(R, a + step)
-                m, inf = driver_entry(mod, opts.method, "run_batch")(  # method dispatch
-                    S,
-                    x0s[a:b],
-                    CPs[a:b],
-                    PHs[a:b],
-                    grid,
-                    *args,
-                    SETTLING_THRESHOLD,
-                    ULTIMATE_WINDOW,
-                )
-                metrics[a:b], info[a:b] = m, inf
-                if progress:
-                    took = time.perf_counter() - start
-                    print(f"batch: {b}/{R} runs ({took:.1f} s)", file=sys.stderr)
-    finally:
-        numba.set_num_threads(old_threads)
+
+    def done(k: int) -> None:  # from the batch's threads
+        if k % CHUNK == 0 or k == R:
+            print(f"batch: {k}/{R} runs ({time.perf_counter() - start:.1f} s)", file=sys.stderr)
+
+    metrics, info = run_batch(
+        prep, opts, x0s, CPs, PHs, grid, int(workers), done if progress else None
+    )
     return [_run_dict(k, scenario, base, metrics[k], info[k], opts) for k in range(R)]
 
 

@@ -23,8 +23,12 @@ first call), and every plant of every later process loads the same machine code.
 
 from __future__ import annotations
 
+import itertools
 import math
+import threading
 import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 from types import ModuleType
@@ -36,12 +40,22 @@ from ..integrators import check_dense_size, driver_entry
 from ..model.plant import Plant
 from ._fast import codegen, contract
 from ._fast.contract import (
+    BATCH_INFO_SIZE,
+    BI_FIDX,
+    BI_FTIME,
+    BI_FVAL,
+    BI_NFEV,
+    BI_REJ,
+    BI_STATUS,
+    BI_STEPS,
     C_FIDX,
     C_FTIME,
     C_FVAL,
     C_NFEV,
+    C_REJ,
     C_ROWS,
     C_STATUS,
+    C_STEPS,
     C_T,
     L_NJE,
     L_NSWITCH,
@@ -332,6 +346,87 @@ def integrate_compiled(
     )
 
 
+def run_batch(
+    prep: Prepared,
+    opts: SolverOptions,
+    x0s: np.ndarray,
+    CPs: np.ndarray,
+    PHs: np.ndarray,
+    t_grid: np.ndarray,
+    workers: int,
+    done: Callable[[int], None] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Runs ``r = 0..R-1`` of ``prep``'s loop: plant x0 ``x0s[r]``, gains ``CPs[r]``,
+    sensitivity overrides ``PHs[r]`` (N, 4); metrics only, no trajectory. Returns
+    ``(metrics (R, N, METRICS_SIZE), info (R, BATCH_INFO_SIZE))`` (columns ``BI_*``).
+
+    Each run is one whole run of the engine, through the entry points :func:`integrate_compiled`
+    calls (a batch compiles nothing of its own); ``workers`` threads take the runs one at a
+    time as they free up (a slow run holds one thread, not a block of runs), the engine
+    releasing the GIL. ``done(k)``: called after each finished run with the count so far. A
+    failing run (or an interrupt) stops the threads taking new runs and is raised."""
+    from .result import SETTLING_THRESHOLD, ULTIMATE_WINDOW
+
+    args = driver_args(opts)
+    check_dense_size(opts.method, prep.layout.n_states)
+    mod = prep.plant.module
+    integrate_carry = driver_entry(mod, opts.method, "integrate_carry")
+    new_carry = driver_entry(mod, opts.method, "new_carry")
+    t_grid = np.ascontiguousarray(t_grid, dtype=np.float64)
+    R, S, si = x0s.shape[0], prep.S, prep.layout.sysint
+    N = si.shape[0]
+    metrics = np.empty((R, N, METRICS_SIZE))
+    info = np.empty((R, BATCH_INFO_SIZE))
+    ring = mod._window_rows(t_grid, ULTIMATE_WINDOW)
+    none = np.empty(0, dtype=np.int64)
+
+    def one(r: int) -> None:
+        Sr = S._replace(
+            controller_params=CPs[r], phi_overrides=PHs[r], stack=np.empty_like(S.stack)
+        )
+        rec = mod.new_record(t_grid.size, 0, none, none, none, none, N, ring)
+        C, Y, F = new_carry(mod.initial_state(Sr, x0s[r], t_grid[0]))
+        integrate_carry(Sr, t_grid, rec, C, Y, F, math.inf, *args, SETTLING_THRESHOLD)
+        code = int(C[C_STATUS])
+        mod.finish_metrics(rec, int(C[C_ROWS]), code == ST_OK, Y, si, ULTIMATE_WINDOW, metrics[r])
+        row = info[r]
+        row[BI_STATUS], row[BI_FIDX], row[BI_FTIME], row[BI_FVAL] = (
+            code,
+            C[C_FIDX],
+            C[C_FTIME],
+            C[C_FVAL],
+        )
+        row[BI_NFEV], row[BI_STEPS], row[BI_REJ] = C[C_NFEV], C[C_STEPS], C[C_REJ]
+
+    runs = itertools.count()  # the next run to take (next() is atomic under the GIL)
+    stop = threading.Event()
+    finished = itertools.count(1)
+
+    def thread() -> None:
+        while not stop.is_set():
+            r = next(runs)
+            if r >= R:
+                return
+            try:
+                one(r)
+            except BaseException:
+                stop.set()
+                raise
+            k = next(finished)
+            if done is not None:
+                done(k)
+
+    with ThreadPoolExecutor(max_workers=max(1, min(workers, R))) as pool:
+        futures = [pool.submit(thread) for _ in range(max(1, min(workers, R)))]
+        try:
+            for f in futures:
+                f.result()
+        except BaseException:
+            stop.set()
+            raise
+    return metrics, info
+
+
 def _run_in_pieces(integrate_carry, prep: Prepared, t_grid, rec, carry, args, band, progress):
     """The driver called on pieces of the horizon, ~0.1 s of work each, with ``progress``
     after every piece; the carry (state, step size, FSAL derivative) makes it one run."""
@@ -352,4 +447,10 @@ def _run_in_pieces(integrate_carry, prep: Prepared, t_grid, rec, carry, args, ba
         piece = max(piece, (t_end - t0) * 1e-6)
 
 
-__all__ = ["COMPILED_METHODS", "CompiledTrajectory", "compile_plant", "integrate_compiled"]
+__all__ = [
+    "COMPILED_METHODS",
+    "CompiledTrajectory",
+    "compile_plant",
+    "integrate_compiled",
+    "run_batch",
+]

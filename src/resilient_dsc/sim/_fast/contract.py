@@ -408,7 +408,7 @@ RUNNING_SIZE = len(RUNNING_ROWS)
 METRIC_COLUMNS = ("ultimate_bound", "settling_time", "iae_x1", "max_abs_u", "final_Pihat")
 MET_UB, MET_SETTLING, MET_IAE, MET_MAX_U, MET_PIHAT = range(len(METRIC_COLUMNS))
 METRICS_SIZE = len(METRIC_COLUMNS)
-#: columns of the per-run ``info`` (R, 7) of the batch kernels
+#: columns of the per-run ``info`` (R, 7) of a compiled batch (``sim.compiled.run_batch``)
 BATCH_INFO = ("status", "fail_index", "fail_time", "fail_value", "nfev", "steps", "rejected")
 (
     BI_STATUS,

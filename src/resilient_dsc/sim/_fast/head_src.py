@@ -31,8 +31,9 @@ from resilient_dsc.sim._fast.jitlaws import (  # noqa: F401
 from resilient_dsc.sim._fast.stepper import STEPPER_PARTS  # noqa: F401
 from resilient_dsc.sim._fast.system import System  # noqa: F401
 
-_jit = numba.njit(cache=True, error_model="numpy")
-_jit_parallel = numba.njit(cache=True, error_model="numpy", parallel=True)
+# ``nogil``: threads run the entry points side by side (the runs of a batch)
+_jit = numba.njit(cache=True, error_model="numpy", nogil=True)
+_jit_parallel = numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)
 _inline = numba.njit(cache=True, error_model="numpy", inline="always")
 
 

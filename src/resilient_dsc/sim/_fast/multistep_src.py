@@ -81,9 +81,8 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         ST_SMALL_STEP,
         ST_TOO_ACCURATE,
     )
-    from .head_src import LsodaLayout, LsodaWork, _inline, _jit, _jit_parallel, _twin, math, np
+    from .head_src import LsodaLayout, LsodaWork, _inline, _jit, _twin, math, np
     from .loop_src import _drive, _first_bad, _stepper
-    from .parallel_src import run_batch
     from .rhs_src import _rhs_call
     from .rosenbrock_src import _lu_factor, _lu_solve
 
@@ -877,13 +876,3 @@ def _lsoda_finish(t, C, F, W, tab):
 LSODA_STEPPER = _stepper("lsoda")
 
 lsoda_carry = _twin(_drive, "lsoda_carry", _jit, **LSODA_STEPPER)
-
-# The batch kernel: the driver's own ``run_batch`` compiled again with this stepper's carry
-# and step loop in place of the explicit ones (same arguments and results).
-run_batch_lsoda = _twin(
-    run_batch,
-    "run_batch_lsoda",
-    _jit_parallel,
-    new_carry=new_carry_lsoda,
-    integrate_carry=lsoda_carry,
-)

@@ -71,7 +71,6 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         PH_SINE,
     )
     from .head_src import (
-        System,
         _inline,
         _jit,
         domination_init,
@@ -83,29 +82,6 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         prange,
     )
     from .plant_eval_src import phi_all, psi_all
-
-
-@_inline
-def _run_system(S, cp, ph):
-    """``S`` with one run's controller parameters and sensitivity overrides (batch runs)."""
-    return System(
-        S.psi_ints,
-        S.psi_floats,
-        S.psi_meta,
-        S.phi_ints,
-        S.phi_floats,
-        S.phi_meta,
-        S.layout,
-        cp,
-        ph,
-        S.u_max,
-        S.hold,
-        np.empty(S.stack.size),  # each run of a batch evaluates the plant on its own stack
-        S.jac_col_ptr,
-        S.jac_col_rows,
-        S.jac_colour_ptr,
-        S.jac_colour_cols,
-    )
 
 
 @_inline

@@ -46,9 +46,8 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         ST_OK,
         ST_SMALL_STEP,
     )
-    from .head_src import RosenbrockWork, _inline, _jit, _jit_parallel, _twin, math, np
+    from .head_src import RosenbrockWork, _inline, _jit, _twin, math, np
     from .loop_src import _clip_step, _drive, _first_bad, _first_step, _stepper
-    from .parallel_src import run_batch
     from .rhs_src import _rhs, _rhs_call
 
 ROS_SAFETY = 0.9
@@ -357,13 +356,3 @@ def _ros_finish(t, C, F, W, tab):
 ROS_STEPPER = _stepper("ros")
 
 rosenbrock_carry = _twin(_drive, "rosenbrock_carry", _jit, **ROS_STEPPER)
-
-# The batch kernel: the driver's own ``run_batch`` compiled again with this stepper's carry
-# and step loop in place of the explicit ones (same arguments and results).
-run_batch_rosenbrock = _twin(
-    run_batch,
-    "run_batch_rosenbrock",
-    _jit_parallel,
-    new_carry=new_carry_rosenbrock,
-    integrate_carry=rosenbrock_carry,
-)

@@ -15,8 +15,7 @@ To add a stepper (SciPy's ``base.py`` guide, for this engine):
 2. a source ``<name>_src.py`` with the seven functions ``_<prefix>_work`` ... ``_<prefix>_finish``
    (signatures below; ``@_inline``), its prelude naming what it uses of the earlier sources;
 3. in that source: ``<name>_carry = _twin(_drive, "<name>_carry", _jit, **_stepper("<prefix>"))``
-   (whole runs and runs in pieces alike), the twin of ``run_batch`` with its carry (as
-   ``rosenbrock_src.py`` does), and its ``new_carry_<name>``;
+   (whole runs, runs in pieces and the runs of a batch alike) and its ``new_carry_<name>``;
 4. the source's place in :data:`.modules.ENGINE_SOURCES` (after every source it names);
 5. its entry names in the method dispatch (:data:`resilient_dsc.integrators.STEPPER_ENTRIES`).
 
