@@ -147,7 +147,8 @@ def _drive(S, t_grid, rec, C, Y, F, t_stop, rtol, atol, max_step, bound, max_nfe
     if C[C_STARTED] == 0.0:
         C[C_STARTED] = 1.0
         t = t_grid[0]
-        _sample(t, y, S, 0, rec, u, phi, scratch, band)
+        # np.int64: a literal 0 would compile _sample a second time (a Literal[int] signature)
+        _sample(t, y, S, np.int64(0), rec, u, phi, scratch, band)
         filled = 1
         h_abs, calls, status, fidx, ftime, fval = _stepper_start(
             t, t_end, y, ytmp, C, F, W, S, u, phi, rtol, atol, max_step, tab

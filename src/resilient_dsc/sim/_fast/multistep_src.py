@@ -372,10 +372,10 @@ def _ms_stoda(C, yh, y, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1,
         C[L_IRFLAG] = 0.0
         C[L_PDEST] = 0.0
         C[L_PDLAST] = 0.0
-        _ms_cfode(2, elco, tesco)
+        _ms_cfode(np.int64(2), elco, tesco)  # np.int64: one compile, not one per literal
         for i in range(5):
             cm2[i] = tesco[i, 1] * elco[i, i + 1]
-        _ms_cfode(1, elco, tesco)
+        _ms_cfode(np.int64(1), elco, tesco)
         for i in range(12):
             cm1[i] = tesco[i, 1] * elco[i, i + 1]
         _ms_reset(C, elco, el)

@@ -180,10 +180,11 @@ def sampled_run(
         cap = max(cap, counts[k] + 2)
     store = np.arange(n)
     none = np.empty(0, dtype=np.int64)
-    rec = new_record(cap, n, store, none, none, none, N, 0)
+    # np.int64: literal ints would compile these real calls again (Literal[int] signatures)
+    rec = new_record(cap, n, store, none, none, none, N, np.int64(0))
     tloc = np.empty(cap)
     hold[HOLD_ON] = 1.0
-    filled = 0
+    filled = np.int64(0)
     bad_input = -1
     for k in range(K):
         tk = tb[k]
