@@ -71,6 +71,18 @@ def test_preludes_declare_the_source_order(monkeypatch):
     assert any("rk_src.py: imports from .loop_src" in p for p in modules.check_preludes())
 
 
+def test_no_real_call_gets_a_literal_integer():
+    """A literal int argument compiles the callee a second time (``Literal[int]``)."""
+    assert modules.check_literal_calls() == []
+    texts = {
+        "a_src.py": "@_jit\ndef f(a, b):\n    return a\n\n\n@_inline\ndef g(a):\n    return a\n",
+        "b_src.py": "def h(x):\n    f(x, 0)\n    f(x, np.int64(0))\n    g(1)\n    f(x, -2.0)\n",
+    }
+    assert modules.check_literal_calls(texts) == [
+        "b_src.py:2: f() gets the literal 0 as argument 2"
+    ]
+
+
 def test_engine_sources_pass_the_undefined_name_check():
     sources = sorted(FAST.glob("*_src.py"))
     assert {p.name for p in sources} == set(modules.ENGINE_SOURCES)

@@ -150,6 +150,48 @@ def check_preludes() -> list[str]:
     return problems
 
 
+_REAL_CALL = ("_jit", "_jit_parallel")
+
+
+def _real_calls(texts: dict[str, str]) -> set[str]:
+    """Names of the functions the sources compile as real calls (``@_jit``, ``_twin(.., _jit)``)."""
+    names: set[str] = set()
+    for text in texts.values():
+        for node in ast.parse(text).body:
+            if isinstance(node, ast.FunctionDef):
+                if any(getattr(d, "id", None) in _REAL_CALL for d in node.decorator_list):
+                    names.add(node.name)
+            elif isinstance(node, ast.Assign) and isinstance(node.value, ast.Call):
+                call = node.value
+                if getattr(call.func, "id", None) == "_twin" and len(call.args) > 2:
+                    if getattr(call.args[2], "id", None) in _REAL_CALL:
+                        names.update(t.id for t in node.targets if isinstance(t, ast.Name))
+    return names
+
+
+def check_literal_calls(texts: dict[str, str] | None = None) -> list[str]:
+    """Calls of a real call (a function compiled on its own) with a literal integer or boolean
+    argument (empty: none). Numba types such an argument ``Literal[int](0)`` and compiles the
+    callee once more for it, beside its ``int64`` signature: write ``np.int64(0)``.
+    ``texts``: source name -> text (default: :data:`ENGINE_SOURCES` as on disk)."""
+    here = Path(__file__).parent
+    if texts is None:
+        texts = {name: (here / name).read_text() for name in ENGINE_SOURCES}
+    real = _real_calls(texts)
+    problems = []
+    for name, text in texts.items():
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.Call) and getattr(node.func, "id", None) in real:
+                for k, arg in enumerate(node.args):
+                    value = arg.operand if isinstance(arg, ast.UnaryOp) else arg
+                    if isinstance(value, ast.Constant) and isinstance(value.value, int):
+                        problems.append(
+                            f"{name}:{node.lineno}: {node.func.id}() gets the literal "
+                            f"{ast.unparse(arg)} as argument {k + 1}"
+                        )
+    return problems
+
+
 @lru_cache(maxsize=1)
 def module_source() -> str:
     """Text of the engine module: the key, the contract's constants, then the sources of
