@@ -61,8 +61,11 @@ WARM_JOBS: dict[str, Callable[[], None]] = {
     "parallel": _parallel,
 }
 #: the jobs :func:`warm_engine` runs by default: all but the parallel twins, which only loops
-#: of at least ``PARALLEL_MIN_STATES`` states run (``warm_engine(["parallel"])`` compiles them)
-DEFAULT_JOBS = ("explicit", "stiff", "multistep", "sampled")
+#: of at least ``PARALLEL_MIN_STATES`` states run (``warm_engine(["parallel"])`` compiles them).
+#: In the order that balances two processes: the two largest first (each process also compiles
+#: the functions every job shares), then ROS34PW2 after the explicit pairs and the sampled loop
+#: (which calls the explicit step loop, by then on disk) after LSODA
+DEFAULT_JOBS = ("explicit", "multistep", "stiff", "sampled")
 
 
 def _timed(name: str) -> tuple[str, float]:
