@@ -41,21 +41,12 @@ from ..model.plant import Plant
 from ._fast import codegen, contract
 from ._fast.contract import (
     BATCH_INFO_SIZE,
-    BI_FIDX,
-    BI_FTIME,
-    BI_FVAL,
-    BI_NFEV,
-    BI_REJ,
-    BI_STATUS,
-    BI_STEPS,
     C_FIDX,
     C_FTIME,
     C_FVAL,
     C_NFEV,
-    C_REJ,
     C_ROWS,
     C_STATUS,
-    C_STEPS,
     C_T,
     L_NJE,
     L_NSWITCH,
@@ -63,6 +54,7 @@ from ._fast.contract import (
     ST_BOUND,
     ST_NFEV,
     ST_OK,
+    batch_info_row,
     carry_counters,
 )
 from ._fast.modules import engine_module
@@ -381,22 +373,14 @@ def run_batch(
     none = np.empty(0, dtype=np.int64)
 
     def one(r: int) -> None:
-        Sr = S._replace(
-            controller_params=CPs[r], phi_overrides=PHs[r], stack=np.empty_like(S.stack)
-        )
+        stack = np.empty_like(S.stack)  # each run evaluates the plant on its own stack
+        Sr = S._replace(controller_params=CPs[r], phi_overrides=PHs[r], stack=stack)
         rec = mod.new_record(t_grid.size, 0, none, none, none, none, N, ring)
         C, Y, F = new_carry(mod.initial_state(Sr, x0s[r], t_grid[0]))
         integrate_carry(Sr, t_grid, rec, C, Y, F, math.inf, *args, SETTLING_THRESHOLD)
         code = int(C[C_STATUS])
         mod.finish_metrics(rec, int(C[C_ROWS]), code == ST_OK, Y, si, ULTIMATE_WINDOW, metrics[r])
-        row = info[r]
-        row[BI_STATUS], row[BI_FIDX], row[BI_FTIME], row[BI_FVAL] = (
-            code,
-            C[C_FIDX],
-            C[C_FTIME],
-            C[C_FVAL],
-        )
-        row[BI_NFEV], row[BI_STEPS], row[BI_REJ] = C[C_NFEV], C[C_STEPS], C[C_REJ]
+        batch_info_row(C, info[r])
 
     runs = itertools.count()  # the next run to take (next() is atomic under the GIL)
     stop = threading.Event()

@@ -464,6 +464,17 @@ _EMITTED += ("CP_",)
 _EMITTED += ("M_", "MET_", "BI_", "PH_", "HOLD_")
 
 
+def batch_info_row(C, row) -> None:
+    """Write the outcome and counters of a run's carry ``C`` into its ``info`` row (``BI_*``)."""
+    row[BI_STATUS], row[BI_FIDX], row[BI_FTIME], row[BI_FVAL] = (
+        C[C_STATUS],
+        C[C_FIDX],
+        C[C_FTIME],
+        C[C_FVAL],
+    )
+    row[BI_NFEV], row[BI_STEPS], row[BI_REJ] = C[C_NFEV], C[C_STEPS], C[C_REJ]
+
+
 def carry_counters(C) -> dict[str, int]:
     """``nfev``, ``steps``, ``rejected`` of a carry ``C`` (``result.stats``)."""
     return {"nfev": int(C[C_NFEV]), "steps": int(C[C_STEPS]), "rejected": int(C[C_REJ])}
