@@ -182,7 +182,7 @@ def test_nonfinite_run_ends_as_the_column_by_column_one(request):
 
 @pytest.mark.slow
 def test_batch_runs_equal_the_column_by_column_ones(request):
-    """The batch kernel rebuilds ``S`` per run (``_run_system``): it carries the colouring."""
+    """A batch rebuilds ``S`` per run (``sim.compiled.run_batch``): it carries the colouring."""
     var = [{}, {"x0_scale": 0.5}, {"x0_scale": 1.3}]
     ours = simulate_batch("example2", var, method="LSODA", rtol=1e-6, atol=1e-9)
     request.getfixturevalue("uncoloured")

@@ -400,8 +400,9 @@ def run_batch(
             if done is not None:
                 done(k)
 
-    with ThreadPoolExecutor(max_workers=max(1, min(workers, R))) as pool:
-        futures = [pool.submit(thread) for _ in range(max(1, min(workers, R)))]
+    threads = max(1, min(workers, R))
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        futures = [pool.submit(thread) for _ in range(threads)]
         try:
             for f in futures:
                 f.result()

@@ -9,7 +9,7 @@
 * the ``*_src.py`` files — the engine's source text, joined in the order of
   :data:`.modules.ENGINE_SOURCES` (never imported on their own): the head, the evaluator, the
   closed-loop right-hand side, the recording, the carry, the one step loop, the explicit
-  pairs, whole runs and the batch kernel, the sampled-data loop, ROS34PW2 and LSODA; each
+  pairs, the parallel twins, the sampled-data loop, ROS34PW2 and LSODA; each
   opens with a prelude naming what it uses of the earlier ones (:mod:`.stepper`: the
   protocol of a stepper);
 * :mod:`.modules` — writes the one engine module into the on-disk cache keyed by its hash and

@@ -63,7 +63,7 @@ ENGINE_SOURCES = (
     "carry_src.py",  # the carry of a run split into calls
     "loop_src.py",  # the one step loop ``_drive`` and the helpers every stepper shares
     "rk_src.py",  # the explicit Runge-Kutta pairs as a stepper
-    "parallel_src.py",  # the batch kernel (prange over runs), the parallel twins (large loops)
+    "parallel_src.py",  # the parallel twins (large loops)
     "sampled_src.py",  # the sampled-data real loop
     "rosenbrock_src.py",  # the stiff Rosenbrock-W integrator (a stepper)
     "multistep_src.py",  # LSODA: Adams / BDF with automatic switching (a stepper)
