@@ -12,21 +12,29 @@ $(BIN)/python:
 
 # one install of the package with every extra the tests and benchmarks use: by uv (its
 # parallel downloads take ~20 s where pip takes ~130 s on a new machine), by pip when uv
-# cannot be had
+# cannot be had. Both compile the bytecode at install: where PYTHONDONTWRITEBYTECODE is set
+# (as on CI machines) Python never writes it, and every process (a CLI call, a test worker, a
+# Dask worker) would compile NumPy, SciPy and Numba from source again: ~4 s each.
 EXTRAS := test,fast,sweep,control,tune,docs
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	( $(BIN)/python -m pip install -q uv && \
-	  $(BIN)/uv pip install -q --python $(BIN)/python -e ".[$(EXTRAS)]" ) || \
+	  $(BIN)/uv pip install -q --compile-bytecode --python $(BIN)/python -e ".[$(EXTRAS)]" ) || \
 	$(BIN)/python -m pip install -q -e ".[$(EXTRAS)]"
 	touch $@
 
+# the package's own bytecode (an editable install: its sources change), refreshed per command
+PYC := $(BIN)/python -m compileall -q src
+
 run: $(VENV)/.installed  ## reproduce the paper into out/
+	@$(PYC)
 	$(BIN)/resilient-dsc reproduce --out $(OUT)
 
 test: $(VENV)/.installed docs/node_modules/.installed  ## the test suite (slow tests deselected), both cores
+	@$(PYC)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
 test-all: $(VENV)/.installed docs/node_modules/.installed
+	@$(PYC)
 	$(BIN)/python -m pytest -q -m "" -n 2
 
 lint: $(VENV)/.installed
