@@ -49,7 +49,7 @@ def _components(mod):
 
     @numba.njit
     def controllers_only(t, X, dX, S, u, phi):
-        ctrl_fn(X, dX, S, u, phi)
+        ctrl_fn(X, dX, S.layout, S.controller_params, u, phi)
 
     @numba.njit
     def psi_only(t, X, dX, S, u, phi):
