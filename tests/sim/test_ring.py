@@ -120,10 +120,11 @@ def test_trees_are_what_the_parser_makes_of_the_texts():
         assert spec.model.sensitivity == parse(spec.sensitivity_text, frozenset({"t"}))
 
 
-@pytest.mark.slow  # compiles the parallel twins (not part of the engine's default warm-up)
-def test_parallel_twins_agree_with_the_serial_driver(monkeypatch):
-    """Loops above PARALLEL_MIN_STATES run the parallel twins of the driver: same steps and
-    the same result as the serial driver up to the rounding of the per-thread sums."""
+def test_parallel_twins_are_bit_identical_to_the_serial_driver(monkeypatch):
+    """Loops above PARALLEL_MIN_STATES run the parallel twins of the driver: their threads
+    split only the loops over subsystems (each member writes its own entries), and the step
+    loop's sums over states run in one order, so the run is the serial driver's to the bit,
+    whatever the number of threads."""
     from resilient_dsc.sim import compiled
 
     sc = pendulum_ring(20, seed=2)
@@ -134,11 +135,12 @@ def test_parallel_twins_agree_with_the_serial_driver(monkeypatch):
     par = simulate(sc, **kw)
     assert serial.stats["threads"] == 1 and par.stats["threads"] == 2
     assert serial.ok and par.ok
-    assert abs(par.stats["nfev"] - serial.stats["nfev"]) <= 0.01 * serial.stats["nfev"]
-    for name in ("x1_1", "x20_2", "u7", "Pihat13", "y5", "phi20"):
-        np.testing.assert_allclose(par[name], serial[name], rtol=1e-6, atol=1e-9)
-    a, b = serial.summary(), par.summary()
-    assert [r["max_abs_u"] for r in a] == pytest.approx([r["max_abs_u"] for r in b], rel=1e-6)
+    assert par.stats["nfev"] == serial.stats["nfev"]
+    np.testing.assert_array_equal(par.t, serial.t)
+    assert par.names == serial.names
+    for name in serial.names:
+        np.testing.assert_array_equal(par[name], serial[name], err_msg=name)
+    assert par.summary() == serial.summary()
 
 
 def test_a_large_compiled_run_never_builds_the_python_plant():
