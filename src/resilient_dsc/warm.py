@@ -13,6 +13,7 @@ import multiprocessing
 import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 
 
 def _explicit() -> None:
@@ -80,20 +81,38 @@ def warm_engine(
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, float]:
     """Compile (or load) the engine's entry points: ``jobs`` (default: :data:`DEFAULT_JOBS`;
-    the names of :data:`WARM_JOBS`) on ``processes`` processes; returns seconds per job."""
+    the names of :data:`WARM_JOBS`) on ``processes`` processes; returns seconds per job.
+
+    The processes are *spawned* (they import the caller's main module again), so a script
+    calls it under ``if __name__ == "__main__":``::
+
+        from resilient_dsc import warm_engine
+
+        if __name__ == "__main__":
+            warm_engine(["explicit", "parallel"])
+    """
     names = list(DEFAULT_JOBS) if jobs is None else list(jobs)
     unknown = sorted(set(names) - set(WARM_JOBS))
     if unknown:
         raise ValueError(f"unknown warm-up job(s) {unknown}; known: {', '.join(WARM_JOBS)}")
     out: dict[str, float] = {}
     ctx = multiprocessing.get_context("spawn")  # no fork of a process with Numba threads
-    with ProcessPoolExecutor(max_workers=max(1, processes), mp_context=ctx) as pool:
-        futures = [pool.submit(_timed, n) for n in names]
-        for f in as_completed(futures):
-            name, seconds = f.result()
-            out[name] = seconds
-            if progress is not None:
-                progress(f"engine: {name} ready in {seconds:.1f} s")
+    try:
+        with ProcessPoolExecutor(max_workers=max(1, processes), mp_context=ctx) as pool:
+            futures = [pool.submit(_timed, n) for n in names]
+            for f in as_completed(futures):
+                name, seconds = f.result()
+                out[name] = seconds
+                if progress is not None:
+                    progress(f"engine: {name} ready in {seconds:.1f} s")
+    except BrokenProcessPool:
+        done = ", ".join(out) or "none"
+        raise RuntimeError(
+            f"warm_engine: a warm-up process died (jobs done: {done}). Its processes are "
+            "spawned and import the main module again: call warm_engine under "
+            "`if __name__ == \"__main__\":` in a script; otherwise the process ran out of "
+            "memory or was killed (its error is printed above)"
+        ) from None
     return out
 
 

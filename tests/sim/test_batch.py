@@ -140,6 +140,23 @@ def test_warm_engine_runs_its_jobs_and_refuses_unknown_ones():
     assert set(DEFAULT_JOBS) == set(WARM_JOBS) - {"parallel"}  # the twins: large loops only
 
 
+def test_warm_engine_from_a_script_without_a_main_guard_says_what_to_do(tmp_path):
+    """Its processes are spawned and import the script again: without the main guard each
+    one dies at start, and the message says to add the guard (not a bare BrokenProcessPool)."""
+    import subprocess
+    import sys
+
+    script = tmp_path / "warm.py"
+    script.write_text('from resilient_dsc import warm_engine\nwarm_engine(["sampled"], 1)\n')
+    proc = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert proc.returncode == 1
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("RuntimeError: warm_engine: a warm-up process died (jobs done: none)")
+    assert 'if __name__ == "__main__":' in last
+
+
 def test_large_batch_takes_the_multistep_method_where_it_needs_fewer_calls():
     """A large batch with no method named measures LSODA against the automatic choice on a few
     of its own runs and takes it where it needs fewer RHS calls on each (Example 2: a third);
