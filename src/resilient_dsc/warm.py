@@ -110,7 +110,7 @@ def warm_engine(
         raise RuntimeError(
             f"warm_engine: a warm-up process died (jobs done: {done}). Its processes are "
             "spawned and import the main module again: call warm_engine under "
-            "`if __name__ == \"__main__\":` in a script; otherwise the process ran out of "
+            '`if __name__ == "__main__":` in a script; otherwise the process ran out of '
             "memory or was killed (its error is printed above)"
         ) from None
     return out
