@@ -1,5 +1,5 @@
 """The shorthands are formulas: ``stable_bound = b`` <=> ``always[T-5:T](abs(x_i1) < b)`` for
-every i, ``max_abs_u = c`` <=> ``always(abs(u_i) <= c)``; the batch kernel's metrics, the
+every i, ``max_abs_u = c`` <=> ``always(abs(u_i) <= c)``; the compiled batch's metrics, the
 trajectory and the formula agree; ``simulate(requirement=)`` and ``run --requirement``."""
 
 from __future__ import annotations

@@ -138,7 +138,7 @@ def test_sweep_spec_filters_by_its_backend():
 
 def test_tune_and_falsify_specs_take_the_batch_methods():
     """tune and falsify read ``method`` with one reader (tune.spec.solver_of): the methods of
-    the compiled batch kernel, Tsit5 included; a reference-only method is refused."""
+    the compiled batch, Tsit5 included; a reference-only method is refused."""
     from resilient_dsc.tuning.spec import solver_of
 
     def fail(field, message):
@@ -146,7 +146,7 @@ def test_tune_and_falsify_specs_take_the_batch_methods():
 
     for method in method_names("batch"):
         assert solver_of({"method": method}, "", fail).method == method
-    with pytest.raises(InputError, match="method: must be one of .*Tsit5.*batch kernel"):
+    with pytest.raises(InputError, match="method: must be one of .*Tsit5.*compiled batch"):
         solver_of({"method": "Radau"}, "", fail)
 
 

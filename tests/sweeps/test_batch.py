@@ -1,4 +1,4 @@
-"""Sweep tasks on the batch kernel: the same rows as the per-run compiled path."""
+"""Sweep tasks on the compiled batch: the same rows as the per-run compiled path."""
 
 from __future__ import annotations
 

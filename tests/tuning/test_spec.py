@@ -132,7 +132,7 @@ def test_fingerprint_ignores_trials_and_validation():
 
 
 def test_every_compiled_method_is_accepted_and_others_refused(tmp_path, capsys):
-    """A tune spec names any method the compiled batch kernel runs (LSODA, ROS34PW2 too)."""
+    """A tune spec names any method the compiled batch runs (LSODA, ROS34PW2 too)."""
     from resilient_dsc.sim import COMPILED_METHODS
 
     tree = tomllib.loads(spec_text())

@@ -1,9 +1,9 @@
-"""Robustness of many runs: the compiled batch kernel, with trajectories only when needed.
+"""Robustness of many runs: the compiled batch, with trajectories only when needed.
 
-A formula made of the fragments the batch kernel already reduces in compiled code while it
+A formula made of the fragments the compiled batch already reduces in compiled code while it
 samples the grid (``always[T-5:T](abs(x{i}_1) < c)``: the ultimate bound;
 ``always(abs(u{i}) <= c)``: the peak |u|; and ``and``/``or``/``not`` of them, which covers
-both shorthands) is evaluated from each run's metrics: one compiled ``prange`` batch over all
+both shorthands) is evaluated from each run's metrics: one compiled batch over all
 cores, no trajectory kept. Any other formula needs the signals it reads on the output grid:
 its runs go through :func:`~resilient_dsc.sim.batch.simulate_batch` with
 ``return_trajectories=True`` (compiled, one run at a time, :data:`CHUNK` runs held at once),

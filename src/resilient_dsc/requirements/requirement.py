@@ -173,7 +173,7 @@ def _abbrev(names: set[str]) -> list[str]:
 
 
 # ----------------------------------------------------------------------------- fragments
-# A fragment is what the compiled batch kernel already reduces while it samples the grid:
+# A fragment is what the compiled batch already reduces while it samples the grid:
 # ("ub", i, c): always[T-5:T](|x_{i,1}| < c) = c - ultimate_bound_i;
 # ("u", i, c): always(|u_i| <= c) = c - max_abs_u_i; and "and"/"or"/"not"/"const" of them.
 

@@ -40,7 +40,7 @@ def default_batch_size(n_units: int, n_workers: int, backend: str = "reference")
     """Units per task.
 
     Reference backend: about 8 tasks per worker, at most 32 units. Compiled backend (a unit
-    takes a few ms in the batch kernel, so the per-task overhead of Dask and of the part file
+    takes a few ms in the compiled batch, so the per-task overhead of Dask and of the part file
     matters): about 8 tasks per worker, 32 to 600 units each.
     """
     workers = max(1, n_workers)

@@ -89,7 +89,7 @@ _TOP_KEYS = {
 }
 BACKEND_CHOICES = ("auto", "reference", "compiled")
 #: what a sweep's method must run on, per backend (registry capabilities): the reference
-#: runs point by point, the compiled backend one batch kernel per task; ``auto`` any method
+#: runs point by point, the compiled backend one compiled batch per task; ``auto`` any method
 #: (the compiled probe fails over to the reference for a method the engine does not run)
 SWEEP_NEEDS: dict[str, tuple[str, ...]] = {
     "auto": (),

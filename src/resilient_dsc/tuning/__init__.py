@@ -3,7 +3,7 @@ uncertainty set with Optuna, validates them on a held-out set and writes ``tuned
 
 Modules: :mod:`.spec` (TOML -> TuneSpec), :mod:`.space` (free gains <-> parameters),
 :mod:`.training` (training / validation draws), :mod:`.objective` (risk and constraints),
-:mod:`.evaluate` (batch kernel, Dask), :mod:`.study` (storage, ask/tell, resume),
+:mod:`.evaluate` (compiled batch, Dask), :mod:`.study` (storage, ask/tell, resume),
 :mod:`.validate`, :mod:`.report`, :mod:`.figures`, :mod:`.api`.
 """
 

@@ -1,4 +1,4 @@
-"""Running jobs (one gain set x a list of profiles) on the compiled batch kernel.
+"""Running jobs (one gain set x a list of profiles) on the compiled batch.
 
 A *job* is ``(gains, variations)``: per-subsystem gain dicts and the profiles to run them on.
 Without a Dask client every job of a call goes into **one** :func:`simulate_batch` call over
@@ -10,7 +10,7 @@ With a :class:`~resilient_dsc.requirements.Requirement` in the setup every row a
 the run's ``robustness`` and its ``status`` is the requirement's verdict: ``stable`` iff the run
 finished with robustness >= 0 (``unstable``: finished, robustness < 0); the runs go through
 :func:`~resilient_dsc.requirements.robustness_batch` (metrics only when the formula is made of
-the batch kernel's fragments, trajectories otherwise). Without one, nothing changes.
+the compiled batch's fragments, trajectories otherwise). Without one, nothing changes.
 """
 
 from __future__ import annotations

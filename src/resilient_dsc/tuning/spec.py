@@ -507,8 +507,8 @@ def _falsify_loop(value, batch: int, fail) -> FalsifyLoop | None:
 def solver_of(table: Mapping, prefix: str, fail) -> Solver:
     """The optional method/rtol/atol/max_nfev/divergence_bound fields of a table."""
     method = table.get("method")
-    bad = None if method is None else unknown_method(method, "batch", what="the batch kernel's")
-    if bad:  # tune and falsify run the compiled batch kernel: every method it runs
+    bad = None if method is None else unknown_method(method, "batch", what="the compiled batch's")
+    if bad:  # tune and falsify run the compiled batch: every method it runs
         fail(f"{prefix}method", bad)
     rtol = table.get("rtol")
     atol = table.get("atol")

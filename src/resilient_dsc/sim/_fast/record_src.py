@@ -3,7 +3,7 @@
 Every integrator records its rows through ``_sample`` (called by the step loop), so all of
 them return the same signals; the per-subsystem metrics of ``SimulationResult.summary()`` are
 accumulated while the grid is sampled (``finish_metrics`` completes them), so a run needs no
-trajectory for its summary (the batch kernels keep none).
+trajectory for its summary (a batch keeps none).
 """
 
 from typing import TYPE_CHECKING
