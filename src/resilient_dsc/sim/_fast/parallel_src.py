@@ -27,10 +27,10 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
 # Parallel twins for loops of many subsystems: the plant's psi and the controllers compiled
 # again with ``parallel=True`` (their ``prange`` loops over subsystems run on every core: each
 # member writes only its own entries), the RHS and outputs calling them, and the step loop
-# calling those. The step loop itself stays serial: its loops over states (the RK stages, the
-# error norm's sums, the dense output) run in one order, so a run's result is bit-identical to
-# the serial driver's whatever the number of threads (and the twin compiles no parfor of its
-# own). Compiled only when used (see sim/compiled.py ``parallel_threads``).
+# calling those, with its loops over states (the RK stages, the dense output) in parallel too.
+# Its sums over states (the error norm) stay serial loops, so a run's result is bit-identical
+# to the serial driver's whatever the number of threads. Compiled only when used (see
+# sim/compiled.py ``parallel_threads``).
 psi_all_par = _twin(psi_all, "psi_all_par", _jit_parallel)
 _controllers_par = _twin(_controllers, "_controllers_par", _jit_parallel)
 _outputs_par = _twin(_outputs, "_outputs_par", _inline, _controllers=_controllers_par)
@@ -45,7 +45,7 @@ _rk_dense_prepare_par = _twin(
 integrate_carry_par = _twin(
     _drive,
     "integrate_carry_par",
-    _jit,
+    _jit_parallel,
     **{
         **RK_STEPPER,
         "_stepper_step": _rk_step_par,
