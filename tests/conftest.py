@@ -11,13 +11,11 @@ def pytest_sessionstart(session):
     config = session.config
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return  # an xdist worker, or a plain run (it compiles what it calls)
-    from resilient_dsc.warm import DEFAULT_JOBS, warm_engine
+    from resilient_dsc.warm import ALL_JOBS, warm_engine
 
     say = config.pluginmanager.get_plugin("terminalreporter")
     write = say.write_line if say is not None else print
     t0 = time.perf_counter()
-    # the default jobs and the parallel twins (the large-loop tests run them), the twins third:
-    # the two largest jobs first, then the twins on whichever process frees up first
-    jobs = [*DEFAULT_JOBS[:2], "parallel", *DEFAULT_JOBS[2:]]
-    warm_engine(jobs, processes=2, progress=write)
+    # the default jobs and the parallel twins (the large-loop tests run them)
+    warm_engine(list(ALL_JOBS), processes=2, progress=write)
     write(f"engine: compiled or loaded in {time.perf_counter() - t0:.1f} s")

@@ -79,3 +79,31 @@ def test_reproduce_writes_all_fourteen_figures(tmp_path):
             assert (tmp_path / f"{ex}_{c}.csv").exists()
     rows = json.loads((tmp_path / "comparison.json").read_text())
     assert len(rows) == 3 * 2 + 3 * 3
+
+
+def test_warm_compiles_the_named_jobs_and_says_where_they_are_cached(capsys):
+    from resilient_dsc.sim import engine_cache_dir
+
+    assert cli(["warm", "--jobs", "sampled", "--processes", "1"]) == 0
+    out, err = capsys.readouterr()
+    assert "warm: 1 job(s) (sampled) on 1 process(es)" in err
+    assert "engine: sampled ready in" in err
+    assert out.strip().endswith(f"cached in {engine_cache_dir()}")
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--jobs", "nope,explicit"], "--jobs: unknown job(s) nope; known: explicit, stiff"),
+        (["--all", "--jobs", "explicit"], "--jobs and --all: give one of them"),
+        (["--jobs", " , "], "--jobs: give at least one job"),
+        (["--processes", "0"], "--processes: must be >= 1, got 0"),
+    ],
+)
+def test_warm_refuses_bad_input_before_compiling(argv, message, capsys):
+    try:
+        code = cli(["warm", *argv])
+    except SystemExit as exc:  # argparse's own checks (--processes)
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and "ready in" not in err

@@ -67,6 +67,9 @@ WARM_JOBS: dict[str, Callable[[], None]] = {
 #: the functions every job shares), then ROS34PW2 after the explicit pairs and the sampled loop
 #: (which calls the explicit step loop, by then on disk) after LSODA
 DEFAULT_JOBS = ("explicit", "multistep", "stiff", "sampled")
+#: every job, the parallel twins third: the two largest first, then the twins on whichever
+#: process frees up first (``resilient-dsc warm --all``, the test suite's set-up)
+ALL_JOBS = (*DEFAULT_JOBS[:2], "parallel", *DEFAULT_JOBS[2:])
 
 
 def _timed(name: str) -> tuple[str, float]:
@@ -116,4 +119,4 @@ def warm_engine(
     return out
 
 
-__all__ = ["DEFAULT_JOBS", "WARM_JOBS", "warm_engine"]
+__all__ = ["ALL_JOBS", "DEFAULT_JOBS", "WARM_JOBS", "warm_engine"]

@@ -21,8 +21,9 @@ from resilient_dsc.control import DominationGains
 from resilient_dsc.errors import InputError
 from resilient_dsc.scenarios import load_scenario, scenario_from_dict
 from resilient_dsc.scenarios.registry import SHIPPED
+from resilient_dsc.sim import engine_cache_dir as cache_dir
 from resilient_dsc.sim._fast import codegen
-from resilient_dsc.sim._fast.modules import cache_dir, module_source
+from resilient_dsc.sim._fast.modules import module_source
 from resilient_dsc.sim.simulate import resolve_gains
 
 SIGNAL_TOL = 1e-6

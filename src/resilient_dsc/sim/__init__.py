@@ -1,5 +1,6 @@
 """How it is integrated: closed-loop assembly and the SciPy reference path."""
 
+from ._fast.cache import cache_dir as engine_cache_dir
 from ._fast.system import COMPILED_METHODS
 from .closed_loop import ClosedLoop
 from .gain_rule import L_GRID, GainRuleError
@@ -19,6 +20,7 @@ __all__ = [
     "SimulationResult",
     "SolverOptions",
     "choose_domination_L",
+    "engine_cache_dir",
     "output_grid",
     "resolve_gains",
     "simulate_loop",

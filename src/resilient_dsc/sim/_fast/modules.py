@@ -14,7 +14,8 @@ version and the hash of ``laws.py``, ``jitlaws.py`` and ``health.py``, so a chan
 an integrator or Numba gives a new module, while every plant of every later run imports the
 same one and Numba's ``cache=True`` loads its machine code from ``__pycache__`` beside it.
 
-Directory: ``$RESILIENT_DSC_CACHE/compiled`` or ``~/.cache/resilient-dsc/compiled``.
+Directory: :func:`.cache.cache_dir` (``$RESILIENT_DSC_CACHE/compiled`` or
+``~/.cache/resilient-dsc/compiled``).
 """
 
 from __future__ import annotations
@@ -33,19 +34,11 @@ import numba
 
 from ...control import laws
 from . import contract, inline_copy
-
-CACHE_ENV = "RESILIENT_DSC_CACHE"
+from .cache import cache_dir
 
 _KEY = '''"""The compiled engine of resilient_dsc.sim._fast (made from its sources)."""
 # key: numba {numba}, laws.py + jitlaws.py + health.py {laws}
 '''
-
-
-def cache_dir() -> Path:
-    """Where generated modules and their Numba caches live."""
-    base = os.environ.get(CACHE_ENV)
-    root = Path(base) if base else Path.home() / ".cache" / "resilient-dsc"
-    return root / "compiled"
 
 
 def _digest(text: str) -> str:
