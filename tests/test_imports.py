@@ -87,3 +87,18 @@ def test_the_scenario_layer_imports_nothing_above_it():
 def test_the_graph_reader_sees_function_local_imports(tmp_path):
     """The reader is not blind to an import inside a function (the kind that hides a circle)."""
     assert "realloop" in _imported_parts(ROOT / "interop" / "python_control.py")
+
+
+def test_importing_the_package_leaves_the_heavy_optional_modules_unloaded():
+    """``import resilient_dsc`` (every CLI call, test worker and Dask worker pays it) loads
+    neither Numba (the compiled path loads it when it runs) nor ``scipy.stats`` (only the
+    design check samples with it): together they would add about half a second."""
+    import subprocess
+    import sys
+
+    heavy = "('numba', 'scipy.stats')"
+    code = f"import sys, resilient_dsc; print(sorted(m for m in {heavy} if m in sys.modules))"
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert out.stdout.strip() == "[]"

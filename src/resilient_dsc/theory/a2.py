@@ -32,8 +32,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize
-from scipy.stats import qmc
 
 from ..expr import Expr, evaluate, variables_of
 from ..model.plant import psi_variables
@@ -115,6 +113,11 @@ def estimate_k(
     seed : seed of the scrambled Sobol sequence
     starts : local maximisations started from the worst samples
     """
+    # SciPy's optimiser and quasi-random sampler, imported here: ``scipy.stats`` alone is a
+    # third of the package's import time, and only the design check needs it
+    from scipy.optimize import minimize
+    from scipy.stats import qmc
+
     names = sorted(psi_variables(i, orders))
     missing = [n for n in names if n not in box]
     if missing:
