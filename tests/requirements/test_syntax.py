@@ -67,3 +67,38 @@ def test_empty_and_multiline_refused():
         parse_requirement("  ")
     with pytest.raises(InputError, match="one line"):
         parse_requirement("x1_1 < 1\nand u1 < 2")
+
+
+#: formulas nested n levels deep, one per kind of nesting
+DEEP = {
+    "parentheses": lambda n: "(" * n + "x1_1 < 1" + ")" * n,
+    "negations": lambda n: "!" * n + "(x1_1 < 1)",
+    "temporal operators": lambda n: "always[0:1](" * n + "x1_1 < 1" + ")" * n,
+    "minus signs": lambda n: "-" * n + "x1_1 < 1",
+    "function calls": lambda n: "abs(" * n + "x1_1" + ")" * n + " < 1",
+    "time bounds": lambda n: "always[" + "(" * n + "1" + ")" * n + ":2](x1_1 < 1)",
+}
+
+
+@pytest.mark.parametrize("kind", sorted(DEEP))
+def test_nesting_is_bounded_with_a_one_line_error_not_a_stack_overflow(kind):
+    """25 levels parse (``always[0:1](...)`` is two: the operator and the parenthesis); 500
+    levels (inside the 10,000 characters) are refused naming the limit, where the recursive
+    parser would otherwise end in a RecursionError."""
+    from resilient_dsc.requirements.syntax import MAX_NESTING
+
+    parse_requirement(DEEP[kind](25))
+    deep = DEEP[kind](500)
+    assert len(deep) <= 10_000
+    with pytest.raises(InputError, match=f"nested deeper than {MAX_NESTING} levels") as err:
+        parse_requirement(deep)
+    assert "\n" not in str(err.value)
+
+
+def test_implication_chains_do_not_nest():
+    chain = parse_requirement(" -> ".join(["x1_1 < 1"] * 800)).node  # 9,596 characters
+    depth = 0
+    while isinstance(chain, Implies):  # right-associative: a -> (b -> (c -> ...))
+        assert isinstance(chain.left, Pred)
+        chain, depth = chain.right, depth + 1
+    assert depth == 799 and isinstance(chain, Pred)

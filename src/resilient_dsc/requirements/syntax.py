@@ -144,6 +144,10 @@ KEYWORDS = {
 FUNCTIONS = ("abs", "min", "max")
 _SIGNAL = re.compile(r"^(?:(?:x|xhat|nubar)[1-9]\d*_[1-9]\d*|(?:u|y|phi|Pihat)[1-9]\d*|t)$")
 _AFTER_EXPR = ("<", "<=", ">", ">=", "+", "-", "*", "/")  #: "(...)" then these: an expression
+#: nesting deeper than this is refused: a level is a prefix operator (``!``, ``always``,
+#: ``eventually``, unary ``-``), a parenthesis or a function call (the parser is recursive: a
+#: deeper formula would exhaust Python's stack)
+MAX_NESTING = 64
 SIGNAL_HELP = "signals look like x1_1, xhat1_2, nubar1_2, Pihat1, u1, y1, phi1, t (1-based)"
 
 
@@ -190,11 +194,29 @@ def tokenize(text: str) -> list[Tok]:
 
 
 # ----------------------------------------------------------------------------- parser
+def _nested(method):
+    """A recursive rule of the parser: one level deeper while it runs (MAX_NESTING)."""
+
+    def rule(self, *args):
+        self.depth += 1
+        try:
+            if self.depth > MAX_NESTING:
+                self.fail(f"formula nested deeper than {MAX_NESTING} levels")
+            return method(self, *args)
+        finally:
+            self.depth -= 1
+
+    rule.__name__ = method.__name__
+    rule.__doc__ = method.__doc__
+    return rule
+
+
 class _Parser:
     def __init__(self, text: str):
         self.text = text
         self.toks = tokenize(text)
         self.k = 0
+        self.depth = 0
 
     @property
     def tok(self) -> Tok:
@@ -217,10 +239,13 @@ class _Parser:
 
     # formulas
     def formula(self):
-        left = self.until()
-        if self.eat("->"):
-            return Implies(left, self.formula())
-        return left
+        parts = [self.until()]  # a -> b -> c is a -> (b -> c), read without recursion
+        while self.eat("->"):
+            parts.append(self.until())
+        node = parts[-1]
+        for left in reversed(parts[:-1]):
+            node = Implies(left, node)
+        return node
 
     def until(self):
         left = self.or_()
@@ -241,6 +266,7 @@ class _Parser:
             args.append(self.unary())
         return args[0] if len(args) == 1 else And(tuple(args))
 
+    @_nested
     def unary(self):
         t = self.tok
         if self.eat("!"):
@@ -319,6 +345,7 @@ class _Parser:
                 _fail(self.text, op.pos, "a time bound must be linear in T (a + b*T)")
         return b
 
+    @_nested
     def bfactor(self) -> Bound:
         t = self.tok
         if self.eat("-"):
@@ -356,6 +383,7 @@ class _Parser:
             a = Arith(op, (a, self.factor()))
         return a
 
+    @_nested
     def factor(self):
         t = self.tok
         if self.eat("-"):
@@ -394,7 +422,10 @@ def parse(text: str):
     if "\n" in text or len(text) > 10_000:
         raise InputError("requirement: a formula is one line of at most 10,000 characters")
     p = _Parser(text)
-    node = p.formula()
+    try:
+        node = p.formula()
+    except RecursionError:  # a last guard: MAX_NESTING keeps the stack well within Python's
+        raise InputError(f"requirement: formula nested too deeply: {text[:60]!r}...") from None
     if p.tok.kind != "end":
         p.fail("unexpected text after the formula")
     return node
