@@ -187,6 +187,7 @@ def connect_directly(address: str, security=None) -> None:
     10 s start-up allowance of such a thread on a loaded machine.
     """
     import asyncio
+    import gc
 
     from distributed import Client
 
@@ -194,7 +195,12 @@ def connect_directly(address: str, security=None) -> None:
         client = await Client(address, security=security, timeout="5s", asynchronous=True)
         await client.close()
 
-    asyncio.run(attempt())
+    try:
+        asyncio.run(attempt())
+    finally:
+        # a refused attempt leaves a half-made client: finalised now, not inside the next
+        # client's start (whose loop-runner lock its __del__ would wait on forever)
+        gc.collect()
 
 
 def test_tls_scheduler_runs_a_sweep_with_the_flags_and_refuses_strangers(
@@ -275,3 +281,30 @@ def test_tls_scheduler_with_dask_configuration_from_the_environment(tmp_path, tl
     proc = subprocess.run(cmd, env=bare, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.count("\n") == 1 and "cannot reach a dask scheduler" in proc.stderr
+
+
+def test_a_refused_scheduler_leaves_no_client_to_a_later_collection():
+    """A failed ``connect`` finalises its half-made client at once. Left as garbage, its
+    ``__del__`` would run at some later collection, possibly inside another client's start,
+    and wait there forever on the loop-runner lock that start holds (seen in a test run)."""
+    import gc
+
+    from distributed import Client
+
+    from resilient_dsc.errors import InputError
+    from resilient_dsc.sweeps.execute import connect
+
+    gc.collect()
+    gc.disable()  # only the collections the code under test makes
+    try:
+        with pytest.raises(InputError, match="cannot reach a dask scheduler"):
+            with connect("tcp://127.0.0.1:9", timeout="1s"):
+                pass
+        gc.set_debug(gc.DEBUG_SAVEALL)  # what a later collection would find: kept in gc.garbage
+        gc.collect()
+        left = [o for o in gc.garbage if isinstance(o, Client)]
+    finally:
+        gc.set_debug(0)
+        gc.garbage.clear()
+        gc.enable()
+    assert left == []

@@ -16,6 +16,7 @@ Failure handling:
 from __future__ import annotations
 
 import contextlib
+import gc
 import logging
 import math
 import time
@@ -151,6 +152,15 @@ def connect(address: str, *, security=None, timeout: str = "20s") -> Iterator:
     try:
         client = Client(address, timeout=timeout, security=security)
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        failure = f"{type(exc).__name__}: {exc}"
+    else:
+        failure = None
+    if failure is not None:
+        # the half-made client is garbage now (the exception's frames held it): finalise it
+        # here, where no lock of Dask's loop runner is held. Left to a later collection, its
+        # __del__ (which stops its loop runner) can run inside another client's start, which
+        # holds that lock, and wait on it forever
+        gc.collect()
         hint = ""
         if address.startswith("tls://"):
             hint = (
@@ -158,9 +168,8 @@ def connect(address: str, *, security=None, timeout: str = "20s") -> Iterator:
                 "--tls-cert, --tls-key or Dask's distributed.comm.tls configuration)"
             )
         raise InputError(
-            f"--scheduler: cannot reach a dask scheduler at {address!r}: "
-            f"{type(exc).__name__}: {exc}{hint}"
-        ) from None
+            f"--scheduler: cannot reach a dask scheduler at {address!r}: {failure}{hint}"
+        )
     with client:
         yield client
 
