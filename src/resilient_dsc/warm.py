@@ -72,6 +72,11 @@ DEFAULT_JOBS = ("explicit", "multistep", "stiff", "sampled")
 ALL_JOBS = (*DEFAULT_JOBS[:2], "parallel", *DEFAULT_JOBS[2:])
 
 
+def unknown_jobs(names) -> list[str]:
+    """The names among ``names`` that are not jobs of :data:`WARM_JOBS`, in their order."""
+    return [n for n in dict.fromkeys(names) if n not in WARM_JOBS]
+
+
 def _timed(name: str) -> tuple[str, float]:
     t0 = time.perf_counter()
     WARM_JOBS[name]()
@@ -95,7 +100,7 @@ def warm_engine(
             warm_engine(["explicit", "parallel"])
     """
     names = list(DEFAULT_JOBS) if jobs is None else list(jobs)
-    unknown = sorted(set(names) - set(WARM_JOBS))
+    unknown = unknown_jobs(names)
     if unknown:
         raise ValueError(f"unknown warm-up job(s) {unknown}; known: {', '.join(WARM_JOBS)}")
     out: dict[str, float] = {}
@@ -119,4 +124,4 @@ def warm_engine(
     return out
 
 
-__all__ = ["ALL_JOBS", "DEFAULT_JOBS", "WARM_JOBS", "warm_engine"]
+__all__ = ["ALL_JOBS", "DEFAULT_JOBS", "WARM_JOBS", "unknown_jobs", "warm_engine"]

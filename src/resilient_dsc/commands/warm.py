@@ -14,7 +14,7 @@ import time
 
 from ..errors import InputError
 from ..sim import engine_cache_dir
-from ..warm import ALL_JOBS, DEFAULT_JOBS, WARM_JOBS, warm_engine
+from ..warm import ALL_JOBS, DEFAULT_JOBS, WARM_JOBS, unknown_jobs, warm_engine
 from ._args import positive_int
 
 NAME = "warm"
@@ -47,7 +47,7 @@ def _jobs(args: argparse.Namespace) -> list[str]:
     names = [j.strip() for j in args.jobs.split(",") if j.strip()]
     if not names:
         raise InputError(f"--jobs: give at least one job, e.g. --jobs {DEFAULT_JOBS[0]}")
-    unknown = [j for j in names if j not in WARM_JOBS]
+    unknown = unknown_jobs(names)
     if unknown:
         raise InputError(
             f"--jobs: unknown job(s) {', '.join(unknown)}; known: {', '.join(WARM_JOBS)}"

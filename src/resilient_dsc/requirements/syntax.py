@@ -23,6 +23,7 @@ Signals are the run's 1-based names: ``x{i}_{j}``, ``xhat{i}_{j}``, ``nubar{i}_{
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from dataclasses import dataclass
@@ -197,6 +198,7 @@ def tokenize(text: str) -> list[Tok]:
 def _nested(method):
     """A recursive rule of the parser: one level deeper while it runs (MAX_NESTING)."""
 
+    @functools.wraps(method)
     def rule(self, *args):
         self.depth += 1
         try:
@@ -206,8 +208,6 @@ def _nested(method):
         finally:
             self.depth -= 1
 
-    rule.__name__ = method.__name__
-    rule.__doc__ = method.__doc__
     return rule
 
 
