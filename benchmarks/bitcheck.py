@@ -116,6 +116,8 @@ def collect() -> dict[str, np.ndarray]:
         {"x0_scale": 1.5},
         {"phi_amplitude": 0.3},
         {"x0_scale": 0.5, "phi_amplitude": 0.1},
+        {"phi_sine": {"amplitude": 0.4, "frequency": 3.0, "phase": [0.0, 1.0, 2.0]}},
+        {"x0_scale": 1.2, "phi_sine": {"amplitude": 0.6, "frequency": 15.0, "phase": 0.5}},
     ]
     for method in ("RK45", "ROS34PW2", "LSODA"):
         rows = simulate_batch("example2", variations, horizon=HORIZON, method=method)

@@ -203,3 +203,29 @@ def test_phi_is_cached_by_t_under_the_tag_of_its_tables():
     S.stack[c0 + 1] = 2.5  # ... but not under another tag
     mod._outputs_call(0.5, X, dX, S, u, phi)
     assert np.array_equal(phi, fresh)
+
+
+def test_phi_replaced_everywhere_runs_no_program_and_leaves_the_cache():
+    """With every phi_i replaced by ``1 + a sin(w t + p_i)`` (``PH_SINE``: the sweep and tuning
+    axes) ``_phi`` gives exactly that profile without running the scenario's programs: the
+    cache tail is left as it was. One subsystem left to the scenario runs them again."""
+    from resilient_dsc.sim._fast.contract import PH_AMP, PH_FREQ, PH_MODE, PH_PHASE, PH_SINE
+
+    sc = load_scenario("example2")
+    prep = prepare(sc.plant, resolve_gains(sc, None))
+    mod, N = prep.plant.module, sc.plant.N
+    ph = prep.S.phi_overrides.copy()
+    ph[:, PH_MODE], ph[:, PH_AMP], ph[:, PH_FREQ] = PH_SINE, 0.4, 3.0
+    ph[:, PH_PHASE] = [0.0, 1.0, 2.0]
+    S = prep.S._replace(phi_overrides=ph, stack=np.full_like(prep.S.stack, -7.0))
+    X = mod.initial_state(S, prep.x0, 0.0)
+    dX, u, phi = np.empty_like(X), np.zeros(N), np.zeros(N)
+    t = 0.37
+    mod._outputs_call(t, X, dX, S, u, phi)
+    assert phi.tolist() == [1.0 + 0.4 * math.sin(3.0 * t + p) for p in (0.0, 1.0, 2.0)]
+    c0 = S.stack.size - N - 2
+    assert np.all(S.stack[c0:] == -7.0)  # no program ran, nothing was cached
+    ph[1, PH_MODE], ph[1, PH_AMP] = prep.S.phi_overrides[1, PH_MODE], 1.0  # phi_2: the scenario's
+    mod._outputs_call(t, X, dX, S, u, phi)
+    assert S.stack[c0] == t and S.stack[c0 + 1] == S.phi_floats[-1]
+    assert phi[0] == 1.0 + 0.4 * math.sin(3.0 * t) and phi[1] == S.stack[c0 + 3]

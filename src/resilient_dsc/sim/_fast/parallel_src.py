@@ -17,7 +17,6 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
     from .rhs_src import (
         _controllers,
         _outputs,
-        _outputs_call,
         _rhs,
         _rhs_call,
     )
@@ -36,8 +35,7 @@ _controllers_par = _twin(_controllers, "_controllers_par", _jit_parallel)
 _outputs_par = _twin(_outputs, "_outputs_par", _inline, _controllers=_controllers_par)
 _rhs_par = _twin(_rhs, "_rhs_par", _inline, _outputs=_outputs_par, psi_all=psi_all_par)
 _rhs_call_par = _twin(_rhs_call, "_rhs_call_par", _jit, _rhs=_rhs_par)
-_outputs_call_par = _twin(_outputs_call, "_outputs_call_par", _jit, _outputs=_outputs_par)
-_sample_par = _twin(_sample, "_sample_par", _jit, _outputs_call=_outputs_call_par)
+_sample_par = _twin(_sample, "_sample_par", _jit, _outputs=_outputs_par)
 _rk_step_par = _twin(_rk_step, "_rk_step_par", _inline, _rhs=_rhs_par)
 _rk_dense_prepare_par = _twin(
     _rk_dense_prepare, "_rk_dense_prepare_par", _inline, _rhs_call=_rhs_call_par

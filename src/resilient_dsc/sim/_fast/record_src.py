@@ -26,7 +26,7 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         RUNNING_SIZE,
     )
     from .head_src import Record, _jit, math, np
-    from .rhs_src import _outputs_call
+    from .rhs_src import _outputs
 
 # Output record ``rec`` of one run: a :class:`~.contract.Record` of arrays (``new_record``),
 #
@@ -46,7 +46,8 @@ def _sample(t, y, S, row, rec, u, phi, scratch, band):
     """Record output row ``row``: time, the stored states, u_i, y_i, phi_i (as
     ClosedLoop.outputs) and the running per-subsystem metrics of SimulationResult.summary().
 
-    Goes through :func:`_outputs_call` (u_i, phi_i without the plant's psi evaluation).
+    Runs :func:`_outputs` inlined (u_i, phi_i without the plant's psi evaluation): behind a
+    real call a row cost about 0.3 us more (Example 2, a third of the row).
     """
     T = rec.T
     Xs = rec.Xs
@@ -61,7 +62,7 @@ def _sample(t, y, S, row, rec, u, phi, scratch, band):
     metrics = RB.shape[0] > 0
     if not (metrics or u_idx.size > 0 or y_idx.size > 0 or phi_idx.size > 0):
         return
-    _outputs_call(t, y, scratch, S, u, phi)
+    _outputs(t, y, scratch, S, u, phi)
     si = S.layout
     U = rec.U
     Yo = rec.Yo

@@ -93,22 +93,29 @@ def _phi(t, S, phi):
     call the RHS at one ``t`` several times (LSODA's corrector and Jacobian columns, the
     Rosenbrock Jacobian), and the values read back are the very doubles computed before. The
     tag (the last entry of ``S.phi_floats``, a number >= 2 naming the phi tables) keeps a stale
-    tail of another plant's stack (``np.empty``) from ever matching."""
-    stk = S.stack
-    N = S.phi_overrides.shape[0]
-    c0 = stk.size - N - 2
-    tag = S.phi_floats[S.phi_floats.size - 1]
-    if stk[c0] == t and stk[c0 + 1] == tag:
-        for i in range(N):
-            phi[i] = stk[c0 + 2 + i]
-    else:
-        phi_all(t, phi, S.phi_ints, S.phi_floats, S.phi_meta, stk)
-        stk[c0] = t
-        stk[c0 + 1] = tag
-        for i in range(N):
-            stk[c0 + 2 + i] = phi[i]
+    tail of another plant's stack (``np.empty``) from ever matching. When every phi_i is
+    replaced (``PH_SINE``, the sweep and tuning axes) the scenario's programs are not run:
+    their values would be overwritten."""
     ph = S.phi_overrides
-    for i in range(phi.size):
+    N = ph.shape[0]
+    replaced = 0
+    for i in range(N):
+        if ph[i, PH_MODE] == PH_SINE:
+            replaced += 1
+    if replaced < N:
+        stk = S.stack
+        c0 = stk.size - N - 2
+        tag = S.phi_floats[S.phi_floats.size - 1]
+        if stk[c0] == t and stk[c0 + 1] == tag:
+            for i in range(N):
+                phi[i] = stk[c0 + 2 + i]
+        else:
+            phi_all(t, phi, S.phi_ints, S.phi_floats, S.phi_meta, stk)
+            stk[c0] = t
+            stk[c0 + 1] = tag
+            for i in range(N):
+                stk[c0 + 2 + i] = phi[i]
+    for i in range(N):
         if ph[i, PH_MODE] == PH_SINE:
             phi[i] = 1.0 + ph[i, PH_AMP] * math.sin(ph[i, PH_FREQ] * t + ph[i, PH_PHASE])
         elif ph[i, PH_AMP] != 1.0:
