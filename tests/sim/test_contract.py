@@ -199,3 +199,41 @@ def test_every_stepper_work_is_a_named_record():
     W = mod._ros_work.py_func(S, n, np.zeros(n + n * n + n), tab)
     assert isinstance(W, contract.RosenbrockWork)
     assert W.J.shape == (n, n) and W.f.size == n and W.ft.size == n
+
+
+#: the functions called once per RHS, per step or per grid row: compiled without the runtime's
+#: reference counting (``_jit_leaf``), which cost as much as their arithmetic
+HOT_LEAVES = (
+    "psi_all",
+    "phi_all",
+    "_controllers",
+    "_rhs_call",
+    "_sample",
+    "_rk_step",
+    "_ros_step",
+    "_fd_jacobian",
+    "_lu_solve",
+    "_ms_interp",
+    "_sampled_row",
+)
+
+
+def test_the_hot_functions_are_compiled_without_reference_counting():
+    pytest.importorskip("numba")
+    mod = modules.engine_module()
+    counted = [n for n in HOT_LEAVES if getattr(mod, n).targetoptions.get("_nrt", True)]
+    assert counted == []
+    # the entry points allocate (the carry, the record): they keep the runtime
+    assert mod.new_record.targetoptions.get("_nrt", True)
+
+
+def test_a_leaf_that_allocates_is_refused_at_compile_time():
+    numba = pytest.importorskip("numba")
+    mod = modules.engine_module()
+
+    def allocates(y):
+        z = y.copy()
+        return z[0]
+
+    with pytest.raises(numba.core.errors.NumbaError, match="NRT required but not enabled"):
+        mod._jit_leaf(allocates)(np.ones(3))

@@ -35,6 +35,14 @@ from resilient_dsc.sim._fast.system import System  # noqa: F401
 _jit = numba.njit(cache=True, error_model="numpy", nogil=True)
 _jit_parallel = numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)
 _inline = numba.njit(cache=True, error_model="numpy", inline="always")
+# a function that allocates nothing, called once per RHS or per grid row: compiled without the
+# runtime's reference counting (Numba's ``_nrt=False``). Every array it reads belongs to its
+# caller for the whole call; with counting, the atomic increments and decrements of the
+# arrays it is passed (the system ``S`` alone holds 16) cost as much as a grid row's
+# arithmetic. It calls only other such functions and inlined ones (the functions it calls are
+# compiled without counting too). A function that allocates (``np.empty``, ``.copy()``) fails
+# to compile under it ("NRT required but not enabled"), so nothing is left uncounted
+_jit_leaf = numba.njit(cache=True, error_model="numpy", nogil=True, _nrt=False)
 
 
 def _twin(fn, name, jit, **callees):

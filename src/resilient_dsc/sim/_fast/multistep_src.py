@@ -81,7 +81,7 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         ST_SMALL_STEP,
         ST_TOO_ACCURATE,
     )
-    from .head_src import LsodaLayout, LsodaWork, _inline, _jit, _twin, math, np
+    from .head_src import LsodaLayout, LsodaWork, _inline, _jit, _jit_leaf, _twin, math, np
     from .loop_src import _drive, _first_bad, _stepper
     from .rhs_src import _rhs_call
     from .rosenbrock_src import _lu_factor, _lu_solve
@@ -118,7 +118,7 @@ def new_carry_lsoda(X0):
     return _carry_slots(LSODA_CARRY_SIZE), X0.copy(), np.zeros(_ms_layout(X0.size).size)
 
 
-@_jit
+@_jit_leaf
 def _ms_vmnorm(v, w):
     """LSODA's weighted max norm ``max_i |v_i| w_i`` (``w``: inverse error weights)."""
     vm = 0.0
@@ -185,7 +185,7 @@ def _ms_cfode(meth, elco, tesco):
         rq1fac = rq1fac / (nq + 1)
 
 
-@_jit
+@_jit_leaf
 def _ms_reset(C, elco, el):
     """``el`` of the current order and the constants that follow it (``stoda`` label 150)."""
     nq = int(C[L_NQ])
@@ -196,7 +196,7 @@ def _ms_reset(C, elco, el):
     C[L_CONIT] = 0.5 / (nq + 2)
 
 
-@_jit
+@_jit_leaf
 def _ms_rescale(C, rh, yh, sm1):
     """New step ``h rh`` (bounded by ``rmax``, ``hmax`` and, for Adams, the stability
     region): rescale the Nordsieck columns (``stoda`` labels 175-180)."""
@@ -221,7 +221,7 @@ def _ms_rescale(C, rh, yh, sm1):
     C[L_IALTH] = C[L_L]
 
 
-@_jit
+@_jit_leaf
 def _ms_predict(C, yh):
     """Advance ``tn`` by ``h`` and predict: ``yh`` times the Pascal triangle matrix."""
     if abs(C[L_RC] - 1.0) > MS_CCMAX:
@@ -237,7 +237,7 @@ def _ms_predict(C, yh):
                 yh[k, i] = yh[k, i] + yh[k + 1, i]
 
 
-@_jit
+@_jit_leaf
 def _ms_retract(C, yh, told):
     """Undo :func:`_ms_predict` after a failed attempt (``stoda`` labels 430-445, 500-515)."""
     C[L_TN] = told
@@ -249,7 +249,7 @@ def _ms_retract(C, yh, told):
                 yh[k, i] = yh[k, i] - yh[k + 1, i]
 
 
-@_jit
+@_jit_leaf
 def _ms_interp(t, C, yh, out):
     """The Nordsieck interpolant at ``t`` (``intdy`` with k = 0)."""
     nq = int(C[L_NQ])

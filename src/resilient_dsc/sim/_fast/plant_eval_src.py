@@ -101,7 +101,7 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         TRIG_PLACE,
         TRIG_STATE,
     )
-    from .head_src import _inline, _jit, _pow, _sign, math, np, prange
+    from .head_src import _inline, _jit, _jit_leaf, _pow, _sign, math, np, prange
 
 
 @_inline
@@ -274,7 +274,7 @@ def _trig_table(x, it, meta, stk):
     return base
 
 
-@_jit
+@_jit_leaf
 def psi_all(t, x, u, out, it, ft, meta, stk):
     """``out[k] = psi_k(t, x, u)`` for every member of every group (overwrites ``out``);
     ``stk`` holds the trig table and a slice for every member of the largest group
@@ -299,7 +299,7 @@ def psi_all(t, x, u, out, it, ft, meta, stk):
                 )
 
 
-@_jit
+@_jit_leaf
 def phi_all(t, phi, it, ft, meta, stk):
     """``phi[i] = phi_i(t)`` for every subsystem (its program reads ``t`` and numbers only).
 

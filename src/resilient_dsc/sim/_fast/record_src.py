@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         MET_UB,
         RUNNING_SIZE,
     )
-    from .head_src import Record, _jit, math, np
+    from .head_src import Record, _jit, _jit_leaf, math, np
     from .rhs_src import _outputs
 
 # Output record ``rec`` of one run: a :class:`~.contract.Record` of arrays (``new_record``),
@@ -41,7 +41,7 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
 # ``_drive`` calls it), so all of them return the same signals.
 
 
-@_jit
+@_jit_leaf
 def _sample(t, y, S, row, rec, u, phi, scratch, band):
     """Record output row ``row``: time, the stored states, u_i, y_i, phi_i (as
     ClosedLoop.outputs) and the running per-subsystem metrics of SimulationResult.summary().

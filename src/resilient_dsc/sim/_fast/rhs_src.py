@@ -73,6 +73,7 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
     from .head_src import (
         _inline,
         _jit,
+        _jit_leaf,
         domination_init,
         domination_rhs,
         dsc_init,
@@ -186,7 +187,7 @@ def _law_init_of(S, i, y0, s):
         domination_init(n, CP[xhat0 : o + CP_DOM_END_N * n + CP_DOM_END_C], s)
 
 
-@_jit
+@_jit_leaf
 def _controllers(X, dX, si, CP, u, phi):
     """u_i and d(controller state)/dt for every subsystem, from y_i = phi_i x_{i,1} only.
 
@@ -235,13 +236,13 @@ def _rhs(t, X, dX, S, u, phi):
         dX[b + n - 1] += u[i]
 
 
-@_jit
+@_jit_leaf
 def _rhs_call(t, X, dX, S, u, phi):
     """:func:`_rhs` behind a real call (cold call sites; the stage loop inlines ``_rhs``)."""
     _rhs(t, X, dX, S, u, phi)
 
 
-@_jit
+@_jit_leaf
 def _outputs_call(t, X, dX, S, u, phi):
     """:func:`_outputs` behind a real call (recording the grid)."""
     _outputs(t, X, dX, S, u, phi)

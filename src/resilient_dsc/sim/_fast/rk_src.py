@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
     from .contract import ST_NONFINITE, ST_OK, ST_SMALL_STEP
-    from .head_src import RKWork, _inline, _jit, _twin, math, np, prange
+    from .head_src import RKWork, _inline, _jit, _jit_leaf, _twin, math, np, prange
     from .loop_src import _clip_step, _drive, _first_bad, _first_step, _stepper
     from .rhs_src import _rhs, _rhs_call
 
@@ -55,7 +55,7 @@ def _rk_start(t, t_end, y, ytmp, C, F, W, S, u, phi, rtol, atol, max_step, tab):
     return _first_step(t, t_end, y, F, K[1], ytmp, S, u, phi, rtol, atol, max_step, tab.error_order)
 
 
-@_inline
+@_jit_leaf
 def _rk_step(
     t, t_end, y, ynew, ytmp, h_abs, nfev, max_nfev, C, F, W, S, u, phi, rtol, atol, max_step, tab
 ):

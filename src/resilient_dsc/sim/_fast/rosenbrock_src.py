@@ -46,7 +46,7 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         ST_OK,
         ST_SMALL_STEP,
     )
-    from .head_src import RosenbrockWork, _inline, _jit, _twin, math, np
+    from .head_src import RosenbrockWork, _inline, _jit, _jit_leaf, _twin, math, np
     from .loop_src import _clip_step, _drive, _first_bad, _first_step, _stepper
     from .rhs_src import _rhs, _rhs_call
 
@@ -64,7 +64,7 @@ def new_carry_rosenbrock(X0):
     return C, X0.copy(), np.zeros(n + n * n + n)
 
 
-@_jit
+@_jit_leaf
 def _fd_jacobian(t, y, f0, S, u, phi, W, ft, ytmp, col, rtol, atol):
     """W = df/dy by forward differences and df/dt; returns RHS calls (colours + 1).
 
@@ -107,7 +107,7 @@ def _fd_jacobian(t, y, f0, S, u, phi, W, ft, ytmp, col, rtol, atol):
     return cptr.size
 
 
-@_jit
+@_jit_leaf
 def _lu_factor(M, piv):
     """In-place LU with partial pivoting (LAPACK row-swap layout); False if singular."""
     n = M.shape[0]
@@ -137,7 +137,7 @@ def _lu_factor(M, piv):
     return True
 
 
-@_jit
+@_jit_leaf
 def _lu_solve(M, piv, b):
     """Solve ``M x = b`` in place from :func:`_lu_factor`'s factors."""
     n = M.shape[0]
@@ -185,7 +185,7 @@ def _ros_start(t, t_end, y, ytmp, C, F, W, S, u, phi, rtol, atol, max_step, tab)
     return _first_step(t, t_end, y, f, K, ytmp, S, u, phi, rtol, atol, max_step, tab.error_order)
 
 
-@_inline
+@_jit_leaf
 def _ros_step(
     t, t_end, y, ynew, ytmp, h_abs, nfev, max_nfev, C, F, W, S, u, phi, rtol, atol, max_step, tab
 ):

@@ -44,13 +44,13 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         ST_NONFINITE_STATE,
         ST_OK,
     )
-    from .head_src import SampledRows, _inline, _jit, fault_health, math, np
+    from .head_src import SampledRows, _inline, _jit, _jit_leaf, fault_health, math, np
     from .record_src import new_record
     from .rhs_src import _law_init_of, _law_of, _phi, _rhs_call
     from .rk_src import integrate_carry
 
 
-@_jit
+@_jit_leaf
 def faulted_phi(t, S, FH, phi):
     """phi_i(t) = h_i(t) phi0_i(t) for every subsystem (the plant's sensitivity times the
     fault's health factor)."""
@@ -72,20 +72,20 @@ def _quantise(v, q):
     return q * r
 
 
-@_jit
+@_jit_leaf
 def _law(S, i, y, s, ds):
     """u_i of controller ``i`` at state ``s`` and measurement ``y`` (the driver's
     ``_law_of`` behind a real call); writes d s/dt into ``ds``."""
     return _law_of(S, i, y, s, ds)
 
 
-@_jit
+@_jit_leaf
 def _law_init(S, i, y0, s):
     """Controller ``i``'s state from its first measurement (the driver's ``_law_init_of``)."""
     _law_init_of(S, i, y0, s)
 
 
-@_jit
+@_jit_leaf
 def _rk4_period(S, i, y, s, out, Ts, k1, k2, k3, k4, tmp):
     """``u = law(s, y)`` and one RK4 step of length ``Ts`` into ``out`` (realloop.sampled)."""
     m = s.size
@@ -106,7 +106,7 @@ def _rk4_period(S, i, y, s, out, Ts, k1, k2, k3, k4, tmp):
     return u
 
 
-@_jit
+@_jit_leaf
 def _sampled_row(r, t_row, t_phi, Y, S, FH, rows, ucmd, uapp, ymeas, phi, nx):
     """Output row ``r``: time, full state, held u (applied and commanded), ymeas, phi, y."""
     rows.T[r] = t_row
