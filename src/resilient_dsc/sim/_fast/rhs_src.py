@@ -244,7 +244,8 @@ def _rhs_call(t, X, dX, S, u, phi):
 
 @_jit_leaf
 def _outputs_call(t, X, dX, S, u, phi):
-    """:func:`_outputs` behind a real call (recording the grid)."""
+    """:func:`_outputs` behind a real call (tests and ``benchmarks/bench_rhs.py``; the grid
+    rows of ``_sample`` run it inlined)."""
     _outputs(t, X, dX, S, u, phi)
 
 
