@@ -16,7 +16,16 @@ import resilient_dsc
 
 ROOT = Path(resilient_dsc.__file__).parent
 #: what the scenario layer may import: itself and the base modules below it
-SCENARIO_MAY_IMPORT = {"scenarios", "control", "model", "fmuplant", "errors", "expr", "integrators"}
+SCENARIO_MAY_IMPORT = {
+    "scenarios",
+    "control",
+    "model",
+    "fmuplant",
+    "errors",
+    "expr",
+    "integrators",
+    "_gcpause",
+}
 
 
 def _part(path: Path) -> str:

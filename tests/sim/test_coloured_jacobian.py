@@ -86,7 +86,9 @@ def lsoda_jacobian(mod, S, y, t=0.3, h=0.01):
     bad = np.full(3, -1.0)
     ewt = 1.0 / (1e-6 * np.abs(y) + 1e-9)
     yy = y.copy()
-    calls, singular = mod._ms_prja(C, yy, ewt, np.empty(n), savf, P, piv, S, u, phi, bad)
+    calls, singular = mod._ms_prja(
+        C, yy, np.empty(n), ewt, np.empty(n), savf, P, piv, S, u, phi, bad
+    )
     assert np.array_equal(yy, y)  # the perturbed entries are restored
     return P, calls, singular, bad, C
 

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from resilient_dsc import simulate
@@ -280,7 +280,34 @@ def _expressions(draw, depth=0):
     return f"({a} {draw(st.sampled_from(['+', '-', '*', '/']))} {b})"
 
 
+_IEEE = {"atan": np.arctan, "atan2": np.arctan2, "ln": np.log, "abs": np.abs}
+
+
+def _ieee_evaluate(e, env):
+    """``expr.evaluate`` in NumPy's IEEE arithmetic: inf and NaN where ``math`` raises."""
+    from resilient_dsc.expr import FUNCTIONS, Binary, Call, Num, Unary, Var, evaluate
+
+    if isinstance(e, Num | Var):
+        return np.float64(evaluate(e, env))
+    if isinstance(e, Unary):
+        v = _ieee_evaluate(e.operand, env)
+        return -v if e.op == "-" else v
+    if isinstance(e, Binary):
+        a, b = _ieee_evaluate(e.left, env), _ieee_evaluate(e.right, env)
+        if e.op == "**":
+            return np.float64(evaluate(Binary("**", Num(float(a)), Num(float(b))), {}))
+        return {"+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide}[e.op](a, b)
+    assert isinstance(e, Call)
+    args = [_ieee_evaluate(a, env) for a in e.args]
+    fn = _IEEE.get(e.func) or getattr(np, e.func, None)
+    if fn is None or e.func in ("min", "max", "sign"):
+        fn = FUNCTIONS[e.func][1]  # no domain errors: the grammar's own
+    return np.float64(fn(*args))
+
+
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@example("log((-1.3)) * x1_1", 0.5, 0.0, 0.0, 0.0)  # a constant math raises on: not folded
+@example("sin(exp(log(x1_1)))", 0.0, 0.0, 0.0, 0.0)  # log(0) = -inf, exp(-inf) = 0: finite
 @given(_expressions(), st.floats(-2, 2), st.floats(-2, 2), st.floats(-2, 2), st.floats(-3, 3))
 def test_evaluator_matches_the_reference_interpreter(text, x11, x12, x21, u1):
     """psi_{1,2} as a program on the compiled evaluator == expr.evaluate (same IEEE ops), and
@@ -310,11 +337,12 @@ def test_evaluator_matches_the_reference_interpreter(text, x11, x12, x21, u1):
     assert np.array_equal(out, out_plain, equal_nan=True), text  # fused == postfix, bitwise
     env = {"x1_1": x11, "x1_2": x12, "x2_1": x21, "x2_2": 0.0, "u1": u1, "t": t}
     got = out[1]
+    tree = sc.plant.subsystems[0].psi[1]
     try:
-        want = evaluate(sc.plant.subsystems[0].psi[1], env)
-    except (ValueError, OverflowError):  # Python raises where IEEE arithmetic gives inf/NaN
-        assert not math.isfinite(got), text
-        return
+        want = evaluate(tree, env)
+    except (ValueError, OverflowError):  # Python raises where IEEE arithmetic gives inf/NaN,
+        with np.errstate(all="ignore"):  # which later operations may make finite again
+            want = float(_ieee_evaluate(tree, env))  # (sin(exp(log(0))) = 0)
     if math.isnan(want):
         assert math.isnan(got)
     else:
@@ -511,3 +539,23 @@ def test_the_shared_checks_end_every_method_alike(example2, method):
     budget = simulate(example2, backend="compiled", method=method, max_nfev=300)
     assert budget.status == "failed" and "max_nfev = 300" in budget.message
     assert 300 < budget.stats["nfev"] < 400  # ends with the step that overran it
+
+
+def test_a_constant_math_refuses_compiles_and_the_run_names_it():
+    """``log(-1.3)`` is NaN in IEEE arithmetic: the compiled plant is built (the constant is
+    left to the evaluator, not folded by ``math``, which raises) and both paths end the run
+    naming the subsystem, the signal and the time."""
+    ctrl = {"controller": {"type": "domination", "L": 2.0}}
+    sc = scenario_from_dict(
+        {
+            "name": "domain",
+            "subsystems": [
+                {"x0": [0.1, 0.0], "sensitivity": "1", "psi": ["0", "log(-1.3) * x1_1"], **ctrl},
+                {"x0": [0.2, 0.0], "sensitivity": "1", "psi": ["0", "0"], **ctrl},
+            ],
+        }
+    )
+    for backend in ("compiled", "reference"):
+        r = simulate(sc, backend=backend, horizon=1.0)
+        assert r.status == "nonfinite", backend
+        assert "subsystem 1, signal x1_2 = nan at t = 0 s" in r.message, (backend, r.message)

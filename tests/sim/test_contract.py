@@ -186,6 +186,7 @@ def test_lsoda_work_views_tile_its_carry_exactly(n):
         covered[int(view.flat[0]) : int(view.flat[0]) + length] += 1
     assert (covered == 1).all()  # no gap, no overlap, nothing past the end
     assert W.piv.dtype == np.int64 and W.ys.size == n and W.bad.size == 3
+    assert W.y0.size == n and W.pc.size == 13  # scratch, not carried
 
 
 def test_every_stepper_work_is_a_named_record():
@@ -214,6 +215,8 @@ HOT_LEAVES = (
     "_fd_jacobian",
     "_lu_solve",
     "_ms_interp",
+    "_ms_stoda",
+    "_ms_prja",
     "_sampled_row",
 )
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
+from .._gcpause import gc_paused
 from .schema import Scenario, ScenarioError, load_toml
 
 #: shipped name -> file inside ``resilient_dsc/scenarios/data``
@@ -27,6 +28,7 @@ def list_scenarios() -> list[tuple[str, str]]:
     return [(name, load_toml(shipped_path(name)).description) for name in SHIPPED]
 
 
+@gc_paused()  # a scenario of many subsystems is many small acyclic objects
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """A shipped scenario by name (``"example1"``) or a ``.toml`` file by path."""
     key = str(name_or_path)

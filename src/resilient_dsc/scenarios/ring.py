@@ -26,6 +26,7 @@ import math
 
 import numpy as np
 
+from .._gcpause import gc_paused
 from ..control.gains import ProposedGains
 from ..expr import Binary, Call, Expr, Num, Var, parse
 from ..model.plant import SubsystemModel
@@ -65,6 +66,7 @@ def phi_tree(amplitude: float, theta: float) -> Expr:
     return Binary("+", Num(1.0), Binary("*", Num(float(amplitude)), Binary("+", s3, s1)))
 
 
+@gc_paused()  # 10^4 trees and gain records: no cycles for the collector to find
 def pendulum_ring(
     N: int,
     *,

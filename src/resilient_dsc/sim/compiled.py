@@ -35,6 +35,7 @@ from types import ModuleType
 
 import numpy as np
 
+from .._gcpause import gc_paused
 from ..errors import InputError
 from ..integrators import check_dense_size, driver_entry
 from ..model.plant import Plant
@@ -143,6 +144,7 @@ class Prepared:
     x0: np.ndarray
 
 
+@gc_paused()  # the programs of a large plant: many small acyclic objects
 def prepare(plant: Plant, gains: list, u_max: np.ndarray | None = None) -> Prepared:
     """Compile ``plant`` and pack it with ``gains``; ``u_max`` (N,) saturates the plant input."""
     cp = compile_plant(plant)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._gcpause import gc_paused
 from ..control import DominationGains, Gains, ProposedGains, make_controller
 from ..errors import InputError
 from ..integrators import REGISTRY, driver_entry
@@ -128,12 +129,14 @@ def run_loop(
     """:func:`simulate_loop` on the grid ``t_grid`` with the settings ``opts`` (the one
     options value); ``method_given``: ``opts.method`` was named by the caller (else, with
     ``backend`` unset, the automatic choice takes the method)."""
-    gains = resolve_gains(scenario, controller)
+    with gc_paused():  # one controller per subsystem (and gains, names) for large loops
+        gains = resolve_gains(scenario, controller)
     if scenario.plant_fmu is not None:  # a plant FMU: sim/fmu_path.py (reference integrators)
         return _fmu_loop(
             scenario, gains, t_grid, opts, not method_given, signals, progress, backend
         )
-    loop = ClosedLoop(scenario.plant, [make_controller(g) for g in gains])
+    with gc_paused():
+        loop = ClosedLoop(scenario.plant, [make_controller(g) for g in gains])
     choice = None
     if backend is None:
         choice = choose_path(scenario, loop, opts, t_grid, method_given=method_given)
@@ -379,6 +382,7 @@ def output_grid(T: float, h: float) -> np.ndarray:
     return grid
 
 
+@gc_paused()  # the named columns of a large loop
 def assemble_result(
     scenario: Scenario,
     loop: ClosedLoop,

@@ -325,6 +325,16 @@ def program(tree: Expr, fuse: bool = True) -> tuple:
     return _Emitter(tree, fuse).program()
 
 
+def _fold(e: Expr) -> Num | None:
+    """The constant subtree ``e`` as one number, or None where Python's ``math`` raises
+    (``log(-1.3)``, an overflowing ``exp``): that subtree is left to the evaluator, whose
+    IEEE arithmetic gives the NaN or inf the run then reports as a non-finite value."""
+    try:
+        return Num(evaluate(e, {}))
+    except (ValueError, OverflowError):
+        return None
+
+
 class _Canon:
     """Rewrite one tree into slots; collects parameters and foreign first states."""
 
@@ -355,7 +365,9 @@ class _Canon:
         if not isinstance(e, Num) and self._constant(e):
             # a constant subtree such as (g/l_m): folded here with the same IEEE double
             # arithmetic the reference path does at run time, then lifted as one parameter
-            e = Num(evaluate(e, {}))
+            folded = _fold(e)
+            if folded is not None:
+                e = folded
         if isinstance(e, Num):
             self.params.append(e.value)
             return Var(f"_p{len(self.params) - 1}")
@@ -365,8 +377,9 @@ class _Canon:
             return Unary(e.op, self(e.operand))
         if isinstance(e, Binary):
             if e.op == "**" and self._constant(e.right):
-                k = evaluate(e.right, {})
-                if k == 1.0 or k in _LITERAL_POWERS:
+                k = _fold(e.right)
+                if k is not None and (k.value == 1.0 or k.value in _LITERAL_POWERS):
+                    k = k.value
                     # a literal exponent: x**2 evaluated as x*x (one program per exponent)
                     return Binary(e.op, self(e.left), Num(k))
             return Binary(e.op, self(e.left), self(e.right))

@@ -379,6 +379,8 @@ class LsodaWork(NamedTuple):
     cm2: Any  #: (5,)
     ys: Any  #: (n,) the corrector's iterate (stoda's y)
     bad: Any  #: (3,) a non-finite derivative: index, time, value
+    y0: Any  #: (n,) the difference Jacobian's unperturbed point (prja's scratch)
+    pc: Any  #: (13,) the polynomial coefficients of cfode (its scratch)
 
 
 # ----------------------------------------------------------------------------- outputs

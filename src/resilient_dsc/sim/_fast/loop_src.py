@@ -31,7 +31,7 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         ST_NONFINITE_STATE,
         ST_OK,
     )
-    from .head_src import STEPPER_PARTS, _inline, math, np, prange
+    from .head_src import STEPPER_PARTS, _inline, math, np
     from .record_src import _sample
     from .rhs_src import _rhs_call
     from .stepper import (
@@ -48,10 +48,10 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
 @_inline
 def _first_bad(v):
     """Index of the first non-finite entry of ``v``, or -1 (a sum of ``v - v``, which is 0
-    exactly unless some entry is inf or NaN, runs first: one vectorised/parallel pass; its
-    verdict, 0 or not, is the same in any order of addition)."""
+    exactly unless some entry is inf or NaN, runs first: one branch-free pass; its verdict, 0
+    or not, is the same in any order of addition)."""
     chk = 0.0
-    for k in prange(v.size):
+    for k in range(v.size):
         chk += v[k] - v[k]
     if chk == 0.0:
         return -1

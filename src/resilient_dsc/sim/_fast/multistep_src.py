@@ -129,12 +129,13 @@ def _ms_vmnorm(v, w):
     return vm
 
 
-@_jit
-def _ms_cfode(meth, elco, tesco):
+@_jit_leaf
+def _ms_cfode(meth, elco, tesco, pc):
     """Coefficients ``el`` (``elco[nq - 1]``) and test constants (``tesco[nq - 1]``) of the
     Adams (``meth = 1``, orders 1..12) or BDF (``meth = 2``, orders 1..5) family in the
-    Nordsieck form (ODEPACK's ``cfode``)."""
-    pc = np.zeros(13)
+    Nordsieck form (ODEPACK's ``cfode``); ``pc`` (13) is its scratch."""
+    for i in range(13):
+        pc[i] = 0.0
     if meth == 1:
         elco[0, 0] = 1.0
         elco[0, 1] = 1.0
@@ -262,10 +263,11 @@ def _ms_interp(t, C, yh, out):
             out[i] = yh[nq - jb, i] + s * out[i]
 
 
-@_jit
-def _ms_prja(C, y, ewt, ftem, savf, P, piv, S, u, phi, bad):
+@_jit_leaf
+def _ms_prja(C, y, y0, ewt, ftem, savf, P, piv, S, u, phi, bad):
     """``P = I - h el0 J`` with ``J`` by forward differences at the predicted ``y`` (LSODA's
-    increments), its norm into ``C[L_PDNORM]`` and its LU; returns ``(RHS calls, singular)``.
+    increments; ``y0`` holds the unperturbed point), its norm into ``C[L_PDNORM]`` and its LU;
+    returns ``(RHS calls, singular)``.
 
     Coloured (``S.jac_*``, see :mod:`.sparsity`): the columns of one colour reach no common
     row, so they are perturbed together, each by its own increment, one call per colour;
@@ -287,7 +289,8 @@ def _ms_prja(C, y, ewt, ftem, savf, P, piv, S, u, phi, bad):
     ccol = S.jac_colour_cols
     rptr = S.jac_col_ptr
     rows = S.jac_col_rows
-    y0 = y.copy()
+    for i in range(n):
+        y0[i] = y[i]
     calls = 0
     bad_col = n  # the lowest non-finite column so far (n: none)
     for c in range(cptr.size - 1):
@@ -336,13 +339,16 @@ def _ms_prja(C, y, ewt, ftem, savf, P, piv, S, u, phi, bad):
     return calls, not _lu_factor(P, piv)
 
 
-@_jit
-def _ms_stoda(C, yh, y, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1, S, u, phi, bad):
-    """One step of LSODA (ODEPACK's ``stoda`` as SciPy's C translation structures it).
+@_jit_leaf
+def _ms_stoda(C, W, sm1, S, u, phi):
+    """One step of LSODA (ODEPACK's ``stoda`` as SciPy's C translation structures it) on the
+    work ``W`` (:class:`~.contract.LsodaWork`; ``W.ys`` is stoda's ``y``).
 
     Returns ``(kflag, RHS calls, rejected attempts)``: kflag 0 success, -1 repeated error
-    test failures, -2 repeated corrector failures, -9 a non-finite derivative (``bad``).
+    test failures, -2 repeated corrector failures, -9 a non-finite derivative (``W.bad``).
     """
+    yh, y, ewt, savf, acor, P, piv = W.yh, W.ys, W.ewt, W.savf, W.acor, W.P, W.piv
+    elco, tesco, el, cm1, cm2, bad, pc = W.elco, W.tesco, W.el, W.cm1, W.cm2, W.bad, W.pc
     n = y.size
     mxords = 5
     mxordn = 12
@@ -372,10 +378,10 @@ def _ms_stoda(C, yh, y, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1,
         C[L_IRFLAG] = 0.0
         C[L_PDEST] = 0.0
         C[L_PDLAST] = 0.0
-        _ms_cfode(np.int64(2), elco, tesco)  # np.int64: one compile, not one per literal
+        _ms_cfode(np.int64(2), elco, tesco, pc)  # np.int64: one compile, not one per literal
         for i in range(5):
             cm2[i] = tesco[i, 1] * elco[i, i + 1]
-        _ms_cfode(np.int64(1), elco, tesco)
+        _ms_cfode(np.int64(1), elco, tesco, pc)
         for i in range(12):
             cm1[i] = tesco[i, 1] * elco[i, i + 1]
         _ms_reset(C, elco, el)
@@ -385,7 +391,7 @@ def _ms_stoda(C, yh, y, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1,
         if C[L_IALTH] == 1.0:
             C[L_IALTH] = 2.0
         if C[L_METH] != C[L_MUSED]:
-            _ms_cfode(int(C[L_METH]), elco, tesco)
+            _ms_cfode(int(C[L_METH]), elco, tesco, pc)
             C[L_IALTH] = C[L_L]
             _ms_reset(C, elco, el)
         if C[L_H] != C[L_HOLD]:
@@ -421,7 +427,7 @@ def _ms_stoda(C, yh, y, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1,
             return -9, calls, rejected
         cstat = 0
         if C[L_IPUP] > 0.0:
-            c2, singular = _ms_prja(C, y, ewt, acor, savf, P, piv, S, u, phi, bad)
+            c2, singular = _ms_prja(C, y, W.y0, ewt, acor, savf, P, piv, S, u, phi, bad)
             calls += c2
             if bad[0] >= 0:
                 return -9, calls, rejected
@@ -740,6 +746,8 @@ def _lsoda_work(S, n, F, tab):
         F[L.cm2 : L.size],
         np.empty(n),  # the corrector's iterate (stoda's y)
         np.empty(3),  # a non-finite derivative: index, time, value
+        np.empty(n),  # the difference Jacobian's unperturbed point (prja)
+        np.empty(13),  # cfode's scratch
     )
 
 
@@ -792,19 +800,8 @@ def _lsoda_step(
 ):
     """One LSODA step (``lsoda`` blocks d, e and ``stoda``), never past the horizon."""
     yh = W.yh
-    P = W.P
-    piv = W.piv
     ewt = W.ewt
-    savf = W.savf
-    acor = W.acor
-    elco = W.elco
-    tesco = W.tesco
-    el = W.el
-    cm1 = W.cm1
-    cm2 = W.cm2
-    ys = W.ys
     bad = W.bad
-    sm1 = tab.sm1
     n = y.size
     tcrit = t_end
     status, fidx, ftime, fval = ST_OK, -1, math.nan, math.nan
@@ -823,9 +820,7 @@ def _lsoda_step(
     if C[L_TN] + C[L_H] == C[L_TN]:
         return t, abs(C[L_H]), 0, 0, ST_SMALL_STEP, fidx, t, fval
     bad[0] = -1.0
-    kflag, calls, rej = _ms_stoda(
-        C, yh, ys, ewt, savf, acor, P, piv, elco, tesco, el, cm1, cm2, sm1, S, u, phi, bad
-    )
+    kflag, calls, rej = _ms_stoda(C, W, tab.sm1, S, u, phi)
     if kflag == -9:  # ``y`` is still the state at ``t``
         status, fidx, ftime, fval = ST_NONFINITE, int(bad[0]), bad[1], bad[2]
         return t, abs(C[L_H]), calls, rej, status, fidx, ftime, fval

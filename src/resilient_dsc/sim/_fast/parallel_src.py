@@ -26,10 +26,11 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
 # Parallel twins for loops of many subsystems: the plant's psi and the controllers compiled
 # again with ``parallel=True`` (their ``prange`` loops over subsystems run on every core: each
 # member writes only its own entries), the RHS and outputs calling them, and the step loop
-# calling those, with its loops over states (the RK stages, the dense output) in parallel too.
-# Its sums over states (the error norm) stay serial loops, so a run's result is bit-identical
-# to the serial driver's whatever the number of threads. Compiled only when used (see
-# sim/compiled.py ``parallel_threads``).
+# calling those. The step loop itself is compiled serially: its loops over states (the RK
+# stages, the dense output) gained nothing on two cores in parallel (ring:10000, 2 s: kernel
+# 13.6-14.5 s serial against 13.8-13.9 s in parallel) and cost 7 s of its compile. A run's
+# result is bit-identical to the serial driver's whatever the number of threads. Compiled only
+# when used (see sim/compiled.py ``parallel_threads``).
 psi_all_par = _twin(psi_all, "psi_all_par", _jit_parallel)
 _controllers_par = _twin(_controllers, "_controllers_par", _jit_parallel)
 _outputs_par = _twin(_outputs, "_outputs_par", _inline, _controllers=_controllers_par)
@@ -43,7 +44,7 @@ _rk_dense_prepare_par = _twin(
 integrate_carry_par = _twin(
     _drive,
     "integrate_carry_par",
-    _jit_parallel,
+    _jit,
     **{
         **RK_STEPPER,
         "_stepper_step": _rk_step_par,

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
     from .contract import ST_NONFINITE, ST_OK, ST_SMALL_STEP
-    from .head_src import RKWork, _inline, _jit, _jit_leaf, _twin, math, np, prange
+    from .head_src import RKWork, _inline, _jit, _jit_leaf, _twin, math, np
     from .loop_src import _clip_step, _drive, _first_bad, _first_step, _stepper
     from .rhs_src import _rhs, _rhs_call
 
@@ -23,14 +23,14 @@ MAX_FACTOR = 10.0
 def _combine(out, y, K, a, rows, h):
     """``out = y + h sum_{r < rows} a[r] K[r]`` (a Runge-Kutta stage): the sum runs in
     ``r`` order as a scalar loop would (same rounding), but row by row, streaming contiguous
-    rows of ``K`` (each row pass in parallel in the twin: every entry is its own sum)."""
-    for q in prange(out.size):
+    rows of ``K`` (every entry is its own sum)."""
+    for q in range(out.size):
         out[q] = 0.0
     for r in range(rows):
         c = a[r]
-        for q in prange(out.size):
+        for q in range(out.size):
             out[q] += c * K[r, q]
-    for q in prange(out.size):
+    for q in range(out.size):
         out[q] = y[q] + out[q] * h
 
 
@@ -89,7 +89,7 @@ def _rk_step(
             t_new = t_end
         h = t_new - t
         h_abs = abs(h)
-        for q in prange(n):
+        for q in range(n):
             K[0, q] = f[q]
         bad = -1
         for s in range(1, n_stages + 1):
@@ -109,8 +109,8 @@ def _rk_step(
                 break
         if bad >= 0:
             break
-        # the error norm's sums over states: ``range``, not ``prange``, also in the parallel
-        # twin, so they add in one order and a run's steps do not depend on the thread count
+        # the error norm's sums over states add in one order (the step loop is serial also
+        # in the parallel twin), so a run's steps do not depend on the thread count
         if dop:
             e5 = 0.0
             e3 = 0.0
@@ -171,7 +171,7 @@ def _rk_dense_prepare(t, t_new, y, ynew, ytmp, C, F, W, S, u, phi, tab):
             _combine(ytmp, y, K, AX[s], row, h)
             _rhs_call(t + CX[s] * h, ytmp, K[row], S, u, phi)
             calls += 1
-        for q in prange(n):
+        for q in range(n):
             dy = ynew[q] - y[q]
             Q[0, q] = dy
             Q[1, q] = h * K[0, q] - dy
@@ -183,7 +183,7 @@ def _rk_dense_prepare(t, t_new, y, ynew, ytmp, C, F, W, S, u, phi, tab):
                 Q[3 + m, q] = h * acc
     else:
         nF = P.shape[1]
-        for q in prange(n):
+        for q in range(n):
             for m in range(nF):
                 acc = 0.0
                 for r in range(n_stages + 1):
@@ -204,7 +204,7 @@ def _rk_dense(tg, t, t_new, y, ynew, out, C, F, W, tab):
     x = (tg - t) / h
     if dop:
         nF = DD.shape[0] + 3
-        for q in prange(n):
+        for q in range(n):
             v = 0.0
             for m in range(nF):
                 v += Q[nF - 1 - m, q]
@@ -215,7 +215,7 @@ def _rk_dense(tg, t, t_new, y, ynew, out, C, F, W, tab):
             out[q] = v + y[q]
     else:
         nF = P.shape[1]
-        for q in prange(n):
+        for q in range(n):
             v = 0.0
             p = 1.0
             for m in range(nF):
@@ -229,7 +229,7 @@ def _rk_accepted(y, C, F, W, tab):
     """FSAL: the last stage is f at the new point."""
     K = W.K
     n_stages = tab.n_stages
-    for q in prange(y.size):
+    for q in range(y.size):
         F[q] = K[n_stages, q]
 
 
