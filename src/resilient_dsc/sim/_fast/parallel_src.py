@@ -12,28 +12,33 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
     from .head_src import _inline, _jit, _jit_parallel, _twin
     from .loop_src import _drive
-    from .plant_eval_src import psi_all
+    from .plant_eval_src import phi_all, psi_all
     from .record_src import _sample
     from .rhs_src import (
         _controllers,
         _outputs,
+        _phi,
         _rhs,
         _rhs_call,
     )
     from .rk_src import RK_STEPPER, _rk_dense_prepare, _rk_step
 
 
-# Parallel twins for loops of many subsystems: the plant's psi and the controllers compiled
-# again with ``parallel=True`` (their ``prange`` loops over subsystems run on every core: each
-# member writes only its own entries), the RHS and outputs calling them, and the step loop
-# calling those. The step loop itself is compiled serially: its loops over states (the RK
-# stages, the dense output) gained nothing on two cores in parallel (ring:10000, 2 s: kernel
-# 13.6-14.5 s serial against 13.8-13.9 s in parallel) and cost 7 s of its compile. A run's
-# result is bit-identical to the serial driver's whatever the number of threads. Compiled only
-# when used (see sim/compiled.py ``parallel_threads``).
+# Parallel twins for loops of many subsystems: the plant's psi and phi and the controllers
+# compiled again with ``parallel=True`` (their ``prange`` loops over subsystems run on every
+# core: each member writes only its own entries), the RHS and outputs calling them, and the
+# step loop calling those. The step loop itself is compiled serially: its loops over states
+# (the RK stages, the dense output) gained nothing on two cores in parallel (ring:10000, 2 s:
+# kernel 13.6-14.5 s serial against 13.8-13.9 s in parallel) and cost 7 s of its compile. A
+# run's result is bit-identical to the serial driver's whatever the number of threads.
+# Compiled only when used (see sim/compiled.py ``parallel_threads``).
 psi_all_par = _twin(psi_all, "psi_all_par", _jit_parallel)
 _controllers_par = _twin(_controllers, "_controllers_par", _jit_parallel)
-_outputs_par = _twin(_outputs, "_outputs_par", _inline, _controllers=_controllers_par)
+phi_all_par = _twin(phi_all, "phi_all_par", _jit_parallel)
+_phi_par = _twin(_phi, "_phi_par", _inline, phi_all=phi_all_par)
+_outputs_par = _twin(
+    _outputs, "_outputs_par", _inline, _controllers=_controllers_par, _phi=_phi_par
+)
 _rhs_par = _twin(_rhs, "_rhs_par", _inline, _outputs=_outputs_par, psi_all=psi_all_par)
 _rhs_call_par = _twin(_rhs_call, "_rhs_call_par", _jit, _rhs=_rhs_par)
 _sample_par = _twin(_sample, "_sample_par", _jit, _outputs=_outputs_par)

@@ -303,9 +303,10 @@ def psi_all(t, x, u, out, it, ft, meta, stk):
 def phi_all(t, phi, it, ft, meta, stk):
     """``phi[i] = phi_i(t)`` for every subsystem (its program reads ``t`` and numbers only).
 
-    A real call (serial, also in the parallel twins), compiled once for the engine: the
-    machine inlined at each of the driver's phi sites (the RHS, the outputs, the initial
-    state, the sampled loop) cost more compile time than the call costs at run time."""
+    A real call, compiled once for the engine: the machine inlined at each of the driver's
+    phi sites (the RHS, the outputs, the initial state, the sampled loop) cost more compile
+    time than the call costs at run time. Its loop over members runs on every core in the
+    twin ``phi_all_par`` (a ring of 10^4 subsystems: 20,000 sines a call)."""
     for s in range(meta.shape[0]):
         M, io, stride = meta[s, META_MEMBERS], meta[s, META_IO], meta[s, META_STRIDE]
         fo, npar, po = meta[s, META_FO], meta[s, META_NPARAMS], meta[s, META_PO]
