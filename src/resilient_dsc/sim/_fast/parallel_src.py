@@ -10,9 +10,9 @@ time (:func:`resilient_dsc.sim.compiled.run_batch`; every engine function releas
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
-    from .head_src import _inline, _jit, _jit_parallel, _twin
+    from .head_src import _inline, _jit, _jit_leaf, _jit_parallel, _twin
     from .loop_src import _drive
-    from .plant_eval_src import phi_all, psi_all
+    from .plant_eval_src import _run_program, phi_all, psi_all
     from .record_src import _sample
     from .rhs_src import (
         _controllers,
@@ -32,9 +32,12 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
 # kernel 13.6-14.5 s serial against 13.8-13.9 s in parallel) and cost 7 s of its compile. A
 # run's result is bit-identical to the serial driver's whatever the number of threads.
 # Compiled only when used (see sim/compiled.py ``parallel_threads``).
-psi_all_par = _twin(psi_all, "psi_all_par", _jit_parallel)
+# the evaluator behind a real call in the parallel loops over members: inlined, its one flat
+# ``if`` chain made each parallel loop body large, and their compile 7 s longer
+_run_program_call = _twin(_run_program, "_run_program_call", _jit_leaf)
+psi_all_par = _twin(psi_all, "psi_all_par", _jit_parallel, _run_program=_run_program_call)
 _controllers_par = _twin(_controllers, "_controllers_par", _jit_parallel)
-phi_all_par = _twin(phi_all, "phi_all_par", _jit_parallel)
+phi_all_par = _twin(phi_all, "phi_all_par", _jit_parallel, _run_program=_run_program_call)
 _phi_par = _twin(_phi, "_phi_par", _inline, phi_all=phi_all_par)
 _outputs_par = _twin(
     _outputs, "_outputs_par", _inline, _controllers=_controllers_par, _phi=_phi_par
