@@ -282,7 +282,10 @@ def evaluate(expr: Expr, env: Mapping[str, float]) -> float:
         if expr.op == "*":
             return a * b
         if expr.op == "/":
-            return a / b if b != 0 else math.copysign(math.inf, a) if a != 0 else math.nan
+            if b != 0:
+                return a / b
+            # IEEE division by a signed zero: the sign of inf is sign(a) sign(b), as compiled
+            return math.copysign(math.inf, a) * math.copysign(1.0, b) if a != 0 else math.nan
         return _pow(a, b)
     return float(FUNCTIONS[expr.func][1](*(evaluate(a, env) for a in expr.args)))
 

@@ -65,6 +65,15 @@ def test_negative_base_fractional_power_is_nan_not_complex():
     assert math.isnan(evaluate(e, {"x1_1": -4.0}))
 
 
+def test_division_by_a_signed_zero_is_ieee():
+    """a / (+-0) = sign(a) sign(0) inf, 0 / 0 = NaN: what the compiled evaluator computes."""
+    e = parse("t / x1_1", VARS)
+    assert evaluate(e, {"t": 0.3, "x1_1": 0.0}) == math.inf
+    assert evaluate(e, {"t": 0.3, "x1_1": -0.0}) == -math.inf
+    assert evaluate(e, {"t": -0.3, "x1_1": -0.0}) == math.inf
+    assert math.isnan(evaluate(e, {"t": 0.0, "x1_1": -0.0}))
+
+
 @pytest.mark.parametrize(
     ("text", "match"),
     [

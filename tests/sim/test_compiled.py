@@ -308,6 +308,7 @@ def _ieee_evaluate(e, env):
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @example("log((-1.3)) * x1_1", 0.5, 0.0, 0.0, 0.0)  # a constant math raises on: not folded
 @example("sin(exp(log(x1_1)))", 0.0, 0.0, 0.0, 0.0)  # log(0) = -inf, exp(-inf) = 0: finite
+@example("((t / (-x1_1)) + x1_1)", 0.0, 0.0, 0.0, 0.0)  # t / -0 = -inf (IEEE)
 @given(_expressions(), st.floats(-2, 2), st.floats(-2, 2), st.floats(-2, 2), st.floats(-3, 3))
 def test_evaluator_matches_the_reference_interpreter(text, x11, x12, x21, u1):
     """psi_{1,2} as a program on the compiled evaluator == expr.evaluate (same IEEE ops), and
