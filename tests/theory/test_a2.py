@@ -91,6 +91,28 @@ def test_zero_and_non_finite_psi():
     assert bad.holds is False and (bad.k_estimated > 1e6)
 
 
+def test_a_repeated_estimate_is_reused_and_judged_by_its_own_k():
+    """The sampled maximum is kept per (psi, box, settings): a second check of other gains
+    (another k) reuses it, equal to a fresh search, with its own verdict and counterexample."""
+    from resilient_dsc.theory.a2 import _search
+
+    orders = (2,)
+    psi = _psi("3*sin(x1_1) + 0.2*x1_2*cos(t)", 1, orders)
+    box = _box(1, orders, T=2.0)
+    _search.cache_clear()
+    fresh = estimate_k(psi, 1, 2, orders, box, k_given=5.0, samples=256, starts=2)
+    again = estimate_k(psi, 1, 2, orders, box, k_given=1.0, samples=256, starts=2)
+    assert _search.cache_info().hits == 1 and _search.cache_info().misses == 1
+    assert again.k_estimated == fresh.k_estimated and again.argmax == fresh.argmax
+    assert fresh.holds is True and fresh.counterexample is None
+    assert again.holds is False and again.counterexample is not None
+    _search.cache_clear()
+    assert estimate_k(psi, 1, 2, orders, box, k_given=1.0, samples=256, starts=2) == again
+    other_box = {**box, "x1_1": (-2.0, 2.0)}  # another box: searched again
+    estimate_k(psi, 1, 2, orders, other_box, k_given=1.0, samples=256, starts=2)
+    assert _search.cache_info().misses == 2
+
+
 def test_box_must_cover_psi_variables():
     orders = (2,)
     box = _box(1, orders)

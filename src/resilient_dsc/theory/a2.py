@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -41,6 +42,7 @@ DEN_FLOOR = 1e-6  #: floor on the A2 denominator (see module docstring)
 REL_TOL = 1e-9  #: relative tolerance before a given k counts as violated
 FD_STEP = 1e-7  #: central-difference step in the unit cube for the local maximisation
 MAXITER = 50  #: L-BFGS-B iterations per start (the ratio has kinks: more rarely pays)
+SEARCH_CACHE = 512  #: sampled maxima kept per process (one per psi_{i,m}, box and settings)
 
 Box = Mapping[str, tuple[float, float]]  #: variable name -> (lo, hi)
 
@@ -61,7 +63,7 @@ class A2Estimate:
     argmax: dict[str, float]  #: where the estimate was attained
     holds: bool | None  #: k_estimated <= k_given (1 + REL_TOL); None without k_given
     counterexample: dict | None  #: point, psi, denominator, bound when violated
-    evaluations: int  #: number of psi evaluations spent
+    evaluations: int  #: psi evaluations the estimate took (a repeated check reuses it)
 
     def to_dict(self) -> dict:
         return {
@@ -113,15 +115,44 @@ def estimate_k(
     seed : seed of the scrambled Sobol sequence
     starts : local maximisations started from the worst samples
     """
+    names = sorted(psi_variables(i, orders))
+    missing = [n for n in names if n not in box]
+    if missing:
+        raise ValueError(f"A2 box of psi_{i},{m} lacks {', '.join(missing)}")
+    ranges = tuple((n, (float(box[n][0]), float(box[n][1]))) for n in names)
+    best_r, argmax, evaluations = _search(expr, i, m, tuple(orders), ranges, samples, seed, starts)
+    argmax = dict(argmax)
+    den_names = denominator_names(i, m, len(orders))
+    holds = None if k_given is None else bool(best_r <= k_given * (1.0 + REL_TOL))
+    counter_ex = None
+    if holds is False:
+        counter_ex = _counterexample(expr, argmax, den_names, float(k_given))
+    return A2Estimate(i, m, k_given, best_r, argmax, holds, counter_ex, evaluations)
+
+
+@lru_cache(maxsize=SEARCH_CACHE)
+def _search(
+    expr: Expr,
+    i: int,
+    m: int,
+    orders: tuple[int, ...],
+    ranges: tuple[tuple[str, tuple[float, float]], ...],
+    samples: int,
+    seed: int,
+    starts: int,
+) -> tuple[float, tuple[tuple[str, float], ...], int]:
+    """The sampled maximum of the A2 ratio of ``psi_{i,m}`` over the box ``ranges`` (its
+    variables, sorted): ``(k_estimated, argmax, evaluations)``. Deterministic in its arguments
+    (a seeded Sobol sequence, then L-BFGS-B), so kept: the design check of other gains for
+    the same plant and box (``tune``'s validation, ``design``'s start and final checks)
+    reuses it instead of sampling again."""
     # SciPy's optimiser and quasi-random sampler, imported here: ``scipy.stats`` alone is a
     # third of the package's import time, and only the design check needs it
     from scipy.optimize import minimize
     from scipy.stats import qmc
 
-    names = sorted(psi_variables(i, orders))
-    missing = [n for n in names if n not in box]
-    if missing:
-        raise ValueError(f"A2 box of psi_{i},{m} lacks {', '.join(missing)}")
+    box = dict(ranges)
+    names = [n for n, _ in ranges]
     den_names = denominator_names(i, m, len(orders))
     used = variables_of(expr)
     free = [n for n in names if n in used]
@@ -191,12 +222,7 @@ def estimate_k(
         evaluations += calls[0]
 
     env = env_of(best_z[None, :])
-    argmax = {n: float(env[n][0]) for n in names}
-    holds = None if k_given is None else bool(best_r <= k_given * (1.0 + REL_TOL))
-    counter_ex = None
-    if holds is False:
-        counter_ex = _counterexample(expr, argmax, den_names, float(k_given))
-    return A2Estimate(i, m, k_given, best_r, argmax, holds, counter_ex, evaluations)
+    return best_r, tuple((n, float(env[n][0])) for n in names), evaluations
 
 
 def _counterexample(expr: Expr, point: dict[str, float], den_names, k: float) -> dict:
