@@ -284,7 +284,11 @@ _IEEE = {"atan": np.arctan, "atan2": np.arctan2, "ln": np.log, "abs": np.abs}
 
 
 def _ieee_evaluate(e, env):
-    """``expr.evaluate`` in NumPy's IEEE arithmetic: inf and NaN where ``math`` raises."""
+    """``expr.evaluate`` in NumPy's IEEE arithmetic: inf and NaN where ``math`` raises.
+
+    Not ``theory.vector.evaluate_array``: that one takes NumPy's ``minimum``/``maximum``/
+    ``sign`` and ``power``, which treat NaN and negative bases otherwise than the grammar's
+    functions and the engine's ``_pow``; here only the operations Python refuses change."""
     from resilient_dsc.expr import FUNCTIONS, Binary, Call, Num, Unary, Var, evaluate
 
     if isinstance(e, Num | Var):
