@@ -10,7 +10,10 @@ and prints the share of samples of each function: engine functions as ``entry:fu
 (the entry point whose machine code holds the copy), the maths library (``__sin_fma``,
 ``__expm1_fma`` for ``tanh`` ...), Python's interpreter, and Numba's runtime
 (``NRT_incref``/``NRT_decref``: reference counting, see docs/performance.md). A share is
-*self* time (perf's call chains do not pass through the engine's machine code).
+*self* time (perf's call chains do not pass through the engine's machine code). A sample
+is named by the nearest engine function below its address: code the dispatchers do not
+list (the parallel loops' gufuncs of the twins) takes a neighbour's name, so read a
+large share under an unexpected name (``new_record:cfunc...``) as unnamed code.
 
 Needs ``perf`` (Debian: ``linux-perf``) and permission to sample this process.
 """
