@@ -114,7 +114,7 @@ def integrate_sampled_compiled(
         raise RuntimeError("compiled layout disagrees with ClosedLoop (report this bug)")
     S = _hold_system(prep.S, N)
     mod = prep.plant.module
-    fresh = not mod.sampled_run.signatures
+    fresh = not mod.sampled_run.overloads
     start = time.perf_counter()
     rows, C, _Y, bad_input = mod.sampled_run(
         S,
@@ -281,7 +281,7 @@ def integrate_device_compiled(
     if prep.layout.n_states != loop.n_states:
         raise RuntimeError("compiled layout disagrees with ClosedLoop (report this bug)")
     mod = prep.plant.module
-    fresh = not mod.integrate_carry.signatures
+    fresh = not mod.integrate_carry.overloads
     t_grid = np.ascontiguousarray(t_grid, dtype=np.float64)
     names, store, out_idx = select_signals(loop, None)
     N = loop.plant.N

@@ -27,6 +27,7 @@ import itertools
 import math
 import threading
 import time
+import weakref
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -144,13 +145,46 @@ class Prepared:
     x0: np.ndarray
 
 
+#: the parts of :func:`prepare` that no run writes (the plant's tables, the layout, the gain
+#: vector ``CP``), kept for the last few (plant, gains) by *identity*: a repeated call of
+#: ``simulate`` on a cached scenario finds them without hashing the plant's expression trees
+#: (~60 us) or rebuilding the layout and ``CP`` (~150 us). Weak references make a hit certain
+#: (the very objects, still alive) and keep nothing alive.
+_STATIC_PARTS: dict[tuple[int, ...], tuple] = {}
+_STATIC_PARTS_SIZE = 8
+_STATIC_LOCK = threading.Lock()
+
+
+def _static_parts(plant: Plant, gains: list) -> tuple[CompiledPlant, Layout, np.ndarray]:
+    """``(compile_plant(plant), layout(plant, gains), gain_array(gains))``, memoised by the
+    identity of ``plant`` and of every gains object."""
+    key = (id(plant), *map(id, gains))
+    hit = _STATIC_PARTS.get(key)
+    if hit is not None:
+        refs, parts = hit
+        if all(r() is o for r, o in zip(refs, (plant, *gains), strict=True)):
+            return parts
+    parts = (compile_plant(plant), layout(plant, gains), gain_array(gains))
+    try:
+        refs = tuple(weakref.ref(o) for o in (plant, *gains))
+    except TypeError:  # an object without weak references: not kept
+        return parts
+    with _STATIC_LOCK:
+        while len(_STATIC_PARTS) >= _STATIC_PARTS_SIZE:
+            _STATIC_PARTS.pop(next(iter(_STATIC_PARTS)))  # the oldest
+        _STATIC_PARTS[key] = (refs, parts)
+    return parts
+
+
 @gc_paused()  # the programs of a large plant: many small acyclic objects
 def prepare(plant: Plant, gains: list, u_max: np.ndarray | None = None) -> Prepared:
-    """Compile ``plant`` and pack it with ``gains``; ``u_max`` (N,) saturates the plant input."""
-    cp = compile_plant(plant)
-    lay = layout(plant, gains)
+    """Compile ``plant`` and pack it with ``gains``; ``u_max`` (N,) saturates the plant input.
+
+    The system record's scratch (the evaluator's stack, the sampled hold, the sensitivity
+    overrides) is new on every call; its read-only parts may be shared (:func:`_static_parts`)."""
+    cp, lay, cp_vector = _static_parts(plant, gains)
     umax = np.full(plant.N, np.inf) if u_max is None else np.asarray(u_max, dtype=np.float64)
-    S = system_tuple(cp.psi, cp.phi, lay, gain_array(gains), sensitivity_overrides(plant.N), umax)
+    S = system_tuple(cp.psi, cp.phi, lay, cp_vector, sensitivity_overrides(plant.N), umax)
     return Prepared(cp, lay, S, np.asarray(plant.x0, dtype=np.float64))
 
 
@@ -304,7 +338,7 @@ def integrate_compiled(
     threads = parallel_threads(loop.n_states)
     # the one method dispatch: the stepper's step loop, for a whole run and a run in pieces
     integrate_carry = driver_entry(mod, opts.method, "integrate_carry", threads > 1)
-    fresh = not integrate_carry.signatures
+    fresh = not integrate_carry.overloads  # (``.signatures`` builds a list: ~60 us)
     N = loop.plant.N
     X0 = mod.initial_state(prep.S, prep.x0, t_grid[0])
     if check_start is not None:

@@ -251,7 +251,7 @@ def compiled_cached(loop: ClosedLoop, method: str) -> bool:
 
     mod = compile_plant(loop.plant).module
     entry = driver_entry(mod, method, "integrate_carry")
-    if entry.signatures:
+    if entry.overloads:
         return True
     folder = Path(mod.__file__).parent / "__pycache__"
     stem = Path(mod.__file__).stem
@@ -374,7 +374,13 @@ def solver_options(scenario: Scenario, **given) -> SolverOptions:
 
 
 def output_grid(T: float, h: float) -> np.ndarray:
-    """``0, h, 2h, ..., T`` (T included even when not a multiple of h)."""
+    """``0, h, 2h, ..., T`` (T included even when not a multiple of h); a new array."""
+    return _grid(float(T), float(h)).copy()
+
+
+@lru_cache(maxsize=32)
+def _grid(T: float, h: float) -> np.ndarray:
+    """:func:`output_grid`, kept (never handed out: callers get a copy)."""
     k = int(np.floor(T / h + 1e-9))
     grid = np.round(np.arange(k + 1) * h, 12)
     if T - grid[-1] > 1e-9 * max(1.0, T):
