@@ -43,7 +43,7 @@ class FakeEngine:
     def initial_state(self, S, x0, t0):
         return np.array(x0, dtype=float)
 
-    def new_carry(self, X0):
+    def new_carry(self, X0, S, tab):
         return np.zeros(CARRY_SIZE), X0.copy(), np.zeros(1)
 
     def integrate_carry(self, S, t_grid, rec, C, Y, F, t_stop, *rest):

@@ -175,7 +175,8 @@ def test_lsoda_work_views_tile_its_carry_exactly(n):
     }  # fmt: skip
     starts = [getattr(L, name) for name in lengths] + [L.size]
     assert starts[0] == 0 and np.diff(starts).tolist() == list(lengths.values())
-    F = np.arange(L.size, dtype=float)
+    scratch = mod._lsoda_scratch_size.py_func(n)  # after the layout (new_carry_lsoda)
+    F = np.arange(L.size + scratch, dtype=float)
     W = mod._lsoda_work.py_func(None, n, F, None)
     assert isinstance(W, contract.LsodaWork)
     covered = np.zeros(L.size, dtype=int)
@@ -186,7 +187,11 @@ def test_lsoda_work_views_tile_its_carry_exactly(n):
         covered[int(view.flat[0]) : int(view.flat[0]) + length] += 1
     assert (covered == 1).all()  # no gap, no overlap, nothing past the end
     assert W.piv.dtype == np.int64 and W.ys.size == n and W.bad.size == 3
-    assert W.y0.size == n and W.pc.size == 13  # scratch, not carried
+    assert W.y0.size == n and W.pc.size == 13  # scratch, not carried from call to call
+    for view in (W.piv, W.ys, W.bad, W.y0, W.pc):  # ... but in F, past its carried part
+        assert np.shares_memory(view, F)
+        assert view.__array_interface__["data"][0] >= F[L.size :].__array_interface__["data"][0]
+    np.testing.assert_array_equal(W.piv, F[L.piv : L.ewt].astype(np.int64))
 
 
 def test_every_stepper_work_is_a_named_record():
@@ -195,11 +200,15 @@ def test_every_stepper_work_is_a_named_record():
     S = None
     n = 3
     tab = tableau_record("RK45")
-    assert isinstance(mod._rk_work.py_func(S, n, np.zeros(n), tab), contract.RKWork)
+    F = np.zeros(n + mod._rk_scratch_size.py_func(n, tab))  # the FSAL derivative, then scratch
+    assert isinstance(mod._rk_work.py_func(S, n, F, tab), contract.RKWork)
     tab = tableau_record("ROS34PW2")
-    W = mod._ros_work.py_func(S, n, np.zeros(n + n * n + n), tab)
+    W = mod._ros_work.py_func(
+        S, n, np.zeros(2 * n + n * n + mod._ros_scratch_size.py_func(n, tab)), tab
+    )
     assert isinstance(W, contract.RosenbrockWork)
     assert W.J.shape == (n, n) and W.f.size == n and W.ft.size == n
+    assert W.M.shape == (n, n) and W.piv.dtype == np.int64 and W.U.shape == (tab.m.size, n)
 
 
 #: the functions called once per RHS, per step or per grid row: compiled without the runtime's
@@ -218,6 +227,11 @@ HOT_LEAVES = (
     "_ms_stoda",
     "_ms_prja",
     "_sampled_row",
+    # the step loop of every stepper: its arrays are views of the carry (new_carry*)
+    "integrate_carry",
+    "integrate_carry_par",
+    "rosenbrock_carry",
+    "lsoda_carry",
 )
 
 
@@ -226,8 +240,9 @@ def test_the_hot_functions_are_compiled_without_reference_counting():
     mod = modules.engine_module()
     counted = [n for n in HOT_LEAVES if getattr(mod, n).targetoptions.get("_nrt", True)]
     assert counted == []
-    # the entry points allocate (the carry, the record): they keep the runtime
-    assert mod.new_record.targetoptions.get("_nrt", True)
+    # the entry points that allocate (the record, the carries) keep the runtime
+    for entry in ("new_record", "new_carry", "new_carry_rosenbrock", "new_carry_lsoda"):
+        assert getattr(mod, entry).targetoptions.get("_nrt", True), entry
 
 
 def test_a_leaf_that_allocates_is_refused_at_compile_time():
@@ -240,3 +255,52 @@ def test_a_leaf_that_allocates_is_refused_at_compile_time():
 
     with pytest.raises(numba.core.errors.NumbaError, match="NRT required but not enabled"):
         mod._jit_leaf(allocates)(np.ones(3))
+
+
+def _extent(a: np.ndarray) -> tuple[int, int]:
+    start = a.__array_interface__["data"][0]
+    return start, start + a.nbytes
+
+
+@pytest.mark.parametrize(
+    "method, work, carry",
+    [
+        ("RK45", "_rk_work", "new_carry"),
+        ("DOP853", "_rk_work", "new_carry"),
+        ("Tsit5", "_rk_work", "new_carry"),
+        ("ROS34PW2", "_ros_work", "new_carry_rosenbrock"),
+        ("LSODA", "_lsoda_work", "new_carry_lsoda"),
+    ],
+)
+def test_the_carry_holds_every_work_array_whole_and_apart(method, work, carry):
+    """The step loop allocates nothing: its arrays and its stepper's are views of ``F``. An
+    undersized ``F`` would give shorter views (slices stop at the end; the compiled loop has
+    no bounds check), overlapping ones would corrupt each other: both are refused here."""
+    pytest.importorskip("numba")
+    from resilient_dsc import load_scenario
+    from resilient_dsc.sim.compiled import prepare
+    from resilient_dsc.sim.simulate import resolve_gains
+
+    mod = modules.engine_module()
+    sc = load_scenario("example2")
+    prep = prepare(sc.plant, resolve_gains(sc, None))
+    tab = tableau_record(method)
+    X0 = mod.initial_state(prep.S, prep.x0, 0.0)
+    n, N = X0.size, sc.plant.N
+    C, Y, F = getattr(mod, carry)(X0, prep.S, tab)
+    W = getattr(mod, work).py_func(prep.S, n, F, tab)
+    loop = mod._loop_scratch.py_func(F, n, N)
+    assert [a.size for a in loop] == [N, N, n, n, n, n]
+    views = [a for a in (*W, *loop) if isinstance(a, np.ndarray)]
+    for a in views:
+        assert a.base is not None and np.shares_memory(a, F)  # a view of the carry
+        lo, hi = _extent(a)
+        f_lo, f_hi = _extent(F)
+        assert f_lo <= lo and hi <= f_hi
+    spans = sorted(_extent(a) for a in views)
+    for (_, end), (start, _) in zip(spans, spans[1:], strict=False):
+        assert end <= start, "two work arrays overlap in the carry"
+    # and with what the explicit pairs carry outside W (the FSAL derivative, F[:n]) they fill
+    # F exactly: no slot is left over, none is missing
+    carried = F[:n].nbytes if work == "_rk_work" else 0
+    assert sum(a.nbytes for a in views) + carried == F.nbytes

@@ -291,7 +291,7 @@ def integrate_device_compiled(
     X0 = mod.initial_state(prep.S, prep.x0, t_grid[0])
     # only an explicit pair is handed to the stiff method when stalled (LSODA switches itself)
     stiff = opts.method in ROSENBROCK_METHODS or opts.method in MULTISTEP_METHODS
-    C, Y, F = driver_entry(mod, opts.method, "new_carry")(X0)
+    C, Y, F = driver_entry(mod, opts.method, "new_carry")(X0, prep.S, args[-1])
     advance = driver_entry(mod, opts.method, "integrate_carry")
     switched = None
     t0, t_end = float(t_grid[0]), float(t_grid[-1])
@@ -316,8 +316,8 @@ def integrate_device_compiled(
         if slow >= STALL_PIECES and not stiff:
             # explicit steps capped by stability: hand the carry to the stiff method
             switched = (float(C[C_T]), advanced / max(1.0, float(C[C_STEPS]) - steps_before))
-            C, F = _to_rosenbrock(mod, C, Y, F)
             args = driver_args(replace(opts, method=STIFF_METHOD))
+            C, F = _to_rosenbrock(mod, C, Y, F, prep.S, args[-1])
             advance = mod.rosenbrock_carry
             stiff, slow = True, 0
             continue
@@ -386,10 +386,11 @@ def integrate_device_compiled(
     )
 
 
-def _to_rosenbrock(mod, C: np.ndarray, Y: np.ndarray, F: np.ndarray):
-    """The explicit driver's carry as a ROS34PW2 carry (the driver's slots come first in
-    both: same time, step, counters, rows; f at the current state; no Jacobian yet)."""
-    Cr, _, Fr = mod.new_carry_rosenbrock(Y)
+def _to_rosenbrock(mod, C: np.ndarray, Y: np.ndarray, F: np.ndarray, S, tab):
+    """The explicit driver's carry as a ROS34PW2 carry of the system ``S`` (tableau ``tab``;
+    the driver's slots come first in both: same time, step, counters, rows; f at the current
+    state, first in both ``F``; no Jacobian yet)."""
+    Cr, _, Fr = mod.new_carry_rosenbrock(Y, S, tab)
     Cr[: C.size] = C
     Fr[: Y.size] = F[: Y.size]
     return Cr, Fr

@@ -346,7 +346,7 @@ def integrate_compiled(
     start = time.perf_counter()
     rec = new_record_for(mod, t_grid, store, out_idx, N)
     band = SETTLING_THRESHOLD
-    C, Y, F = driver_entry(mod, opts.method, "new_carry")(X0)
+    C, Y, F = driver_entry(mod, opts.method, "new_carry")(X0, prep.S, args[-1])
     if progress is None:
         integrate_carry(prep.S, t_grid, rec, C, Y, F, math.inf, *args, band)
     else:
@@ -412,7 +412,7 @@ def run_batch(
         stack = np.empty_like(S.stack)  # each run evaluates the plant on its own stack
         Sr = S._replace(controller_params=CPs[r], phi_overrides=PHs[r], stack=stack)
         rec = mod.new_record(t_grid.size, 0, none, none, none, none, N, ring)
-        C, Y, F = new_carry(mod.initial_state(Sr, x0s[r], t_grid[0]))
+        C, Y, F = new_carry(mod.initial_state(Sr, x0s[r], t_grid[0]), Sr, args[-1])
         integrate_carry(Sr, t_grid, rec, C, Y, F, math.inf, *args, SETTLING_THRESHOLD)
         code = int(C[C_STATUS])
         mod.finish_metrics(rec, int(C[C_ROWS]), code == ST_OK, Y, si, ULTIMATE_WINDOW, metrics[r])

@@ -1,10 +1,16 @@
 """The carry of a run split into calls (engine source text, not a module).
 
 ``C`` (float; the slots ``C_*`` of :mod:`.contract`: time, step size, counters, rows filled,
-status, failure, started flag, rows), the state ``Y`` (n,) and the method's array ``F`` (n,:
-the FSAL derivative of the explicit pairs). A stepper with slots of its own puts them after the
-driver's (``ROS_CARRY_SIZE``, ``LSODA_CARRY_SIZE``). A run split at any stop times takes
-exactly the steps of one call (progress reporting, the stall watch of the real loop).
+status, failure, started flag, rows), the state ``Y`` (n,) and the method's array ``F``. A
+stepper with slots of its own puts them after the driver's (``ROS_CARRY_SIZE``,
+``LSODA_CARRY_SIZE``). A run split at any stop times takes exactly the steps of one call
+(progress reporting, the stall watch of the real loop).
+
+``F`` = [what the method carries from call to call (the explicit pairs: the FSAL derivative,
+n) | the method's scratch (stages, LU ...) | the step loop's scratch (:func:`_loop_scratch`,
+the last ``2 N + 4 n``)]: every array a run works in is made once, by ``new_carry*``, so the
+step loop and its steppers allocate nothing and run without reference counting
+(``_jit_leaf``).
 """
 
 from typing import TYPE_CHECKING
@@ -30,9 +36,40 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
 
 
 @_jit
-def new_carry(X0):
-    """Carry ``(C, Y, F)`` of a run starting from the full closed-loop state ``X0``."""
-    return _carry_slots(CARRY_SIZE), X0.copy(), np.empty(X0.size)
+def new_carry(X0, S, tab):
+    """Carry ``(C, Y, F)`` of a run of an explicit pair (tableau ``tab``) of the system ``S``
+    starting from the full closed-loop state ``X0``."""
+    n = X0.size
+    size = n + _rk_scratch_size(n, tab) + _loop_scratch_size(n, S.layout.shape[0])
+    return _carry_slots(CARRY_SIZE), X0.copy(), np.zeros(size)
+
+
+@_inline
+def _rk_scratch_size(n, tab):
+    """The explicit pairs' stages ``K`` and dense-output rows ``Q`` (``_rk_work``)."""
+    n_extra = tab.AX.shape[0] if tab.dop else 0
+    return (tab.n_stages + 1 + n_extra + max(tab.P.shape[1], tab.D.shape[0] + 3)) * n
+
+
+@_inline
+def _loop_scratch_size(n, N):
+    """The step loop's scratch at the tail of ``F``: u, phi (N each), a row's scratch and the
+    states y, y_new, y_tmp (n each)."""
+    return 2 * N + 4 * n
+
+
+@_inline
+def _loop_scratch(F, n, N):
+    """``(u, phi, scratch, y, ynew, ytmp)``: views of the tail of ``F``."""
+    d = F.size - _loop_scratch_size(n, N)
+    return (
+        F[d : d + N],
+        F[d + N : d + 2 * N],
+        F[d + 2 * N : d + 2 * N + n],
+        F[d + 2 * N + n : d + 2 * N + 2 * n],
+        F[d + 2 * N + 2 * n : d + 2 * N + 3 * n],
+        F[d + 2 * N + 3 * n : d + 2 * N + 4 * n],
+    )
 
 
 @_inline

@@ -326,14 +326,16 @@ TABLEAU_RECORDS = (RKTableau, RosenbrockTableau, MultistepTableau)
 # What a stepper's ``_<prefix>_work`` returns (``W``, built once per call of the step loop,
 # read by name by its other six functions): views of the carry ``F`` and scratch arrays.
 class RKWork(NamedTuple):
-    """The explicit pairs' work (``_rk_work``): nothing of it is carried in ``F``."""
+    """The explicit pairs' work (``_rk_work``): views of ``F``'s scratch after the FSAL
+    derivative (recomputed on every step: nothing of it is carried from call to call)."""
 
     K: Any  #: (stages + 1 + extra, n) the stages (DOP853: and its dense-output stages)
     Q: Any  #: (rows, n) the dense-output coefficients of the last step
 
 
 class RosenbrockWork(NamedTuple):
-    """ROS34PW2's work (``_ros_work``); ``F = [f (n), J (n n, row-major), df/dt (n)]``."""
+    """ROS34PW2's work (``_ros_work``), all views of ``F = [f (n), J (n n, row-major), df/dt
+    (n) | M, piv, U, K, fnew | the loop's scratch]`` (the first three carried)."""
 
     f: Any  #: (n,) f(t, y) at the current point (a view of ``F``)
     J: Any  #: (n, n) the Jacobian approximation W of the W-method (a view of ``F``)
@@ -363,7 +365,8 @@ class LsodaLayout(NamedTuple):
 
 
 class LsodaWork(NamedTuple):
-    """LSODA's work (``_lsoda_work``): views of ``F`` at :class:`LsodaLayout`, and scratch."""
+    """LSODA's work (``_lsoda_work``): views of ``F`` at :class:`LsodaLayout`, and of its
+    scratch after it (``new_carry_lsoda``)."""
 
     yh: Any  #: (13, n)
     P: Any  #: (n, n)

@@ -12,7 +12,7 @@ here are SciPy's: ``select_initial_step`` (``_first_step``) and the smallest ste
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
-    from .carry_src import _save_carry
+    from .carry_src import _loop_scratch, _save_carry
     from .contract import (
         C_FIDX,
         C_FILLED,
@@ -123,17 +123,19 @@ def _drive(S, t_grid, rec, C, Y, F, t_stop, rtol, atol, max_step, bound, max_nfe
     """Integrate the closed loop from the carry ``(C, Y, F)`` over ``t_grid`` until the first
     accepted step that reaches ``t_stop`` (inf: the horizon), recording rows into ``rec``
     through :func:`_sample`; see the module docstring for the checks. Updates the carry in
-    place (rows past ``C[C_ROWS]`` are unused). Compiled once per stepper (see above)."""
+    place (rows past ``C[C_ROWS]`` are unused). Compiled once per stepper (see above), as a
+    leaf (``_jit_leaf``): every array it and its stepper work in is a view of the carry ``F``
+    (carry_src), so no reference is counted on any step or grid row."""
     n = Y.size
     N = S.layout.shape[0]
-    u = np.zeros(N)
-    phi = np.zeros(N)
-    scratch = np.empty(n)
+    u, phi, scratch, y, ynew, ytmp = _loop_scratch(F, n, N)
+    for i in range(N):
+        u[i] = 0.0
+        phi[i] = 0.0
+    for q in range(n):
+        y[q] = Y[q]
     W = _stepper_work(S, n, F, tab)
     G = t_grid.size
-    y = Y.copy()
-    ynew = np.empty(n)
-    ytmp = np.empty(n)
     t_end = t_grid[G - 1]
     t = C[C_T]
     h_abs = C[C_H]

@@ -143,7 +143,7 @@ def check_preludes() -> list[str]:
     return problems
 
 
-_REAL_CALL = ("_jit", "_jit_parallel")
+_REAL_CALL = ("_jit", "_jit_parallel", "_jit_leaf")
 
 
 def _real_calls(texts: dict[str, str]) -> set[str]:

@@ -39,7 +39,7 @@ elco (12 x 13), tesco (12 x 3), el (13), cm1 (12), cm2 (5)]``, so a run split at
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
-    from .carry_src import _carry_slots
+    from .carry_src import _carry_slots, _loop_scratch_size
     from .contract import (
         L_CONIT,
         L_CRATE,
@@ -113,9 +113,19 @@ def _ms_layout(n):
 
 
 @_jit
-def new_carry_lsoda(X0):
-    """Carry ``(C, Y, F)`` of an LSODA run from the full closed-loop state ``X0``."""
-    return _carry_slots(LSODA_CARRY_SIZE), X0.copy(), np.zeros(_ms_layout(X0.size).size)
+def new_carry_lsoda(X0, S, tab):
+    """Carry ``(C, Y, F)`` of an LSODA run of the system ``S`` from the full closed-loop state
+    ``X0``: ``F`` = [LSODA's arrays (:func:`_ms_layout`) | its scratch | the loop's]."""
+    n = X0.size
+    size = _ms_layout(n).size + _lsoda_scratch_size(n) + _loop_scratch_size(n, S.layout.shape[0])
+    return _carry_slots(LSODA_CARRY_SIZE), X0.copy(), np.zeros(size)
+
+
+@_inline
+def _lsoda_scratch_size(n):
+    """The pivots as integers (n), the corrector's iterate (n), a bad derivative (3), prja's
+    point (n) and cfode's scratch (13)."""
+    return 3 * n + 16
 
 
 @_jit_leaf
@@ -725,10 +735,12 @@ def _ms_stoda(C, W, sm1, S, u, phi):
 
 @_inline
 def _lsoda_work(S, n, F, tab):
-    """Views of LSODA's arrays in the carry ``F``, the pivots, and the corrector's scratch."""
+    """Views of LSODA's arrays in the carry ``F``, the pivots and the corrector's scratch (all
+    in ``F``)."""
     L = _ms_layout(n)
     pivf = F[L.piv : L.ewt]
-    piv = np.zeros(n, dtype=np.int64)
+    o = L.size  # the scratch after LSODA's arrays (new_carry_lsoda sizes it)
+    piv = F[o : o + n].view(np.int64)
     for i in range(n):
         piv[i] = int(pivf[i])
     return LsodaWork(
@@ -744,10 +756,10 @@ def _lsoda_work(S, n, F, tab):
         F[L.el : L.cm1],
         F[L.cm1 : L.cm2],
         F[L.cm2 : L.size],
-        np.empty(n),  # the corrector's iterate (stoda's y)
-        np.empty(3),  # a non-finite derivative: index, time, value
-        np.empty(n),  # the difference Jacobian's unperturbed point (prja)
-        np.empty(13),  # cfode's scratch
+        F[o + n : o + 2 * n],  # the corrector's iterate (stoda's y)
+        F[o + 2 * n : o + 2 * n + 3],  # a non-finite derivative: index, time, value
+        F[o + 2 * n + 3 : o + 3 * n + 3],  # the difference Jacobian's unperturbed point (prja)
+        F[o + 3 * n + 3 : o + 3 * n + 16],  # cfode's scratch
     )
 
 
@@ -870,4 +882,4 @@ def _lsoda_finish(t, C, F, W, tab):
 #: the LSODA stepper of ``_drive``
 LSODA_STEPPER = _stepper("lsoda")
 
-lsoda_carry = _twin(_drive, "lsoda_carry", _jit, **LSODA_STEPPER)
+lsoda_carry = _twin(_drive, "lsoda_carry", _jit_leaf, **LSODA_STEPPER)

@@ -52,7 +52,7 @@ _rk_dense_prepare_par = _twin(
 integrate_carry_par = _twin(
     _drive,
     "integrate_carry_par",
-    _jit,
+    _jit_leaf,
     **{
         **RK_STEPPER,
         "_stepper_step": _rk_step_par,

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
     from .contract import ST_NONFINITE, ST_OK, ST_SMALL_STEP
-    from .head_src import RKWork, _inline, _jit, _jit_leaf, _twin, math, np
+    from .head_src import RKWork, _inline, _jit_leaf, _twin, math
     from .loop_src import _clip_step, _drive, _first_bad, _first_step, _stepper
     from .rhs_src import _rhs, _rhs_call
 
@@ -36,15 +36,19 @@ def _combine(out, y, K, a, rows, h):
 
 @_inline
 def _rk_work(S, n, F, tab):
-    """Stages ``K`` (with DOP853's extra dense-output stages) and the dense coefficients ``Q``."""
+    """Stages ``K`` (with DOP853's extra dense-output stages) and the dense coefficients ``Q``:
+    views of ``F`` (:func:`new_carry` sizes it)."""
     dop = tab.dop
     P = tab.P
     DD = tab.D
     AX = tab.AX
     n_stages = tab.n_stages
     n_extra = AX.shape[0] if dop else 0
-    K = np.empty((n_stages + 1 + n_extra, n))
-    Q = np.empty((max(P.shape[1], DD.shape[0] + 3), n))
+    nK = n_stages + 1 + n_extra
+    nQ = max(P.shape[1], DD.shape[0] + 3)
+    # views of F after the FSAL derivative F[:n] (sized by new_carry)
+    K = F[n : n + nK * n].reshape((nK, n))
+    Q = F[n + nK * n : n + (nK + nQ) * n].reshape((nQ, n))
     return RKWork(K, Q)
 
 
@@ -241,4 +245,4 @@ def _rk_finish(t, C, F, W, tab):
 
 RK_STEPPER = _stepper("rk")
 #: the step loop of the explicit pairs: a whole run, a run in pieces and each run of a batch
-integrate_carry = _twin(_drive, "integrate_carry", _jit, **RK_STEPPER)
+integrate_carry = _twin(_drive, "integrate_carry", _jit_leaf, **RK_STEPPER)

@@ -36,7 +36,7 @@ times (progress) takes exactly the steps of one call.
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
-    from .carry_src import _carry_slots
+    from .carry_src import _carry_slots, _loop_scratch_size
     from .contract import (
         C_JAGE,
         C_LASTREJ,
@@ -56,12 +56,20 @@ ROS_MAX_FACTOR = 6.0
 
 
 @_jit
-def new_carry_rosenbrock(X0):
-    """Carry ``(C, Y, F)`` of a Rosenbrock run from the full closed-loop state ``X0``."""
+def new_carry_rosenbrock(X0, S, tab):
+    """Carry ``(C, Y, F)`` of a Rosenbrock run (tableau ``tab``) of the system ``S`` from the
+    full closed-loop state ``X0``: ``F = [f, J, df/dt | M, piv, U, K, fnew | the loop's]``."""
     n = X0.size
     C = _carry_slots(ROS_CARRY_SIZE)
     C[C_JAGE] = -1.0  # no Jacobian yet
-    return C, X0.copy(), np.zeros(n + n * n + n)
+    size = n + n * n + n + _ros_scratch_size(n, tab) + _loop_scratch_size(n, S.layout.shape[0])
+    return C, X0.copy(), np.zeros(size)
+
+
+@_inline
+def _ros_scratch_size(n, tab):
+    """``M`` (n n), the pivots (n), the stage increments ``U`` (stages n), ``K``, ``fnew``."""
+    return n * n + n + tab.m.size * n + 2 * n
 
 
 @_jit_leaf
@@ -165,16 +173,20 @@ def _lu_solve(M, piv, b):
 
 @_inline
 def _ros_work(S, n, F, tab):
-    """``f``, ``W``, ``df/dt`` (views of the carry), the LU and stage arrays."""
+    """``f``, ``W``, ``df/dt``, the LU and the stage arrays: views of the carry ``F``."""
     ns = tab.m.size
     f = F[:n]
     Wj = F[n : n + n * n].reshape((n, n))
-    ft = F[n + n * n :]
-    M = np.empty((n, n))
-    piv = np.zeros(n, dtype=np.int64)
-    U = np.empty((ns, n))
-    K = np.empty(n)
-    fnew = np.empty(n)
+    o = n + n * n + n
+    ft = F[n + n * n : o]
+    M = F[o : o + n * n].reshape((n, n))
+    o += n * n
+    piv = F[o : o + n].view(np.int64)  # integers in the carry's memory (zeros at the start)
+    o += n
+    U = F[o : o + ns * n].reshape((ns, n))
+    o += ns * n
+    K = F[o : o + n]
+    fnew = F[o + n : o + 2 * n]
     return RosenbrockWork(f, Wj, ft, M, piv, U, K, fnew)
 
 
@@ -355,4 +367,4 @@ def _ros_finish(t, C, F, W, tab):
 #: the ROS34PW2 stepper of ``_drive``
 ROS_STEPPER = _stepper("ros")
 
-rosenbrock_carry = _twin(_drive, "rosenbrock_carry", _jit, **ROS_STEPPER)
+rosenbrock_carry = _twin(_drive, "rosenbrock_carry", _jit_leaf, **ROS_STEPPER)

@@ -156,7 +156,7 @@ def sampled_run(
     X0 = np.zeros(n)
     for q in range(nx):
         X0[q] = x0[q]
-    C, Y, F = new_carry(X0)
+    C, Y, F = new_carry(X0, S, tab)
     cnext = np.empty(n)
     ucmd = np.zeros(N)
     uapp = np.zeros(N)

@@ -2,7 +2,7 @@
 
 Every integrator of the engine is a *stepper* of the step loop ``_drive`` (``loop_src.py``):
 seven functions ``_<prefix>_<part>`` for the parts of :data:`STEPPER_PARTS`. ``_drive`` calls
-them under the names below; ``_twin(_drive, name, _jit, **_stepper(prefix))`` compiles the loop
+them under the names below; ``_twin(_drive, name, _jit_leaf, **_stepper(prefix))`` compiles the loop
 once per stepper with these names bound to that stepper's functions (``integrate_carry``: the
 explicit pairs of ``rk_src.py``; ``rosenbrock_carry``: ROS34PW2; ``lsoda_carry``: LSODA). So the
 sampling of the grid, the counters, the carry, the budget and the divergence check are one piece
@@ -14,8 +14,10 @@ To add a stepper (SciPy's ``base.py`` guide, for this engine):
    its own carry slots, if any, after the driver's ``C_*`` there too;
 2. a source ``<name>_src.py`` with the seven functions ``_<prefix>_work`` ... ``_<prefix>_finish``
    (signatures below; ``@_inline``), its prelude naming what it uses of the earlier sources;
-3. in that source: ``<name>_carry = _twin(_drive, "<name>_carry", _jit, **_stepper("<prefix>"))``
-   (whole runs, runs in pieces and the runs of a batch alike) and its ``new_carry_<name>``;
+3. in that source: ``<name>_carry = _twin(_drive, "<name>_carry", _jit_leaf,
+   **_stepper("<prefix>"))`` (whole runs, runs in pieces and the runs of a batch alike: a leaf,
+   so nothing in the loop may allocate) and its ``new_carry_<name>(X0, S, tab)``, which sizes
+   ``F`` for the method's carried arrays, its scratch and the loop's (``_loop_scratch_size``);
 4. the source's place in :data:`.modules.ENGINE_SOURCES` (after every source it names);
 5. its entry names in the method dispatch (:data:`resilient_dsc.integrators.STEPPER_ENTRIES`).
 
@@ -32,8 +34,9 @@ STEPPER_PARTS = ("work", "start", "step", "dense_prepare", "dense", "accepted", 
 
 
 def _stepper_work(S, n, F, tab):
-    """-> ``W``, the method's work arrays (views of the carry ``F`` and scratch): its named
-    record in :mod:`.contract` (``RKWork``, ``RosenbrockWork``, ``LsodaWork``), read by field."""
+    """-> ``W``, the method's work arrays, all views of the carry ``F`` (its ``new_carry`` sized
+    it; the loop allocates nothing): its named record in :mod:`.contract` (``RKWork``,
+    ``RosenbrockWork``, ``LsodaWork``), read by field."""
     raise NotImplementedError
 
 
