@@ -200,7 +200,7 @@ def test_every_stepper_work_is_a_named_record():
     S = None
     n = 3
     tab = tableau_record("RK45")
-    F = np.zeros(n + mod._rk_scratch_size.py_func(n, tab))  # the FSAL derivative, then scratch
+    F = np.zeros(n + sum(mod._rk_rows.py_func(tab)) * n)  # the FSAL derivative, then K, Q
     assert isinstance(mod._rk_work.py_func(S, n, F, tab), contract.RKWork)
     tab = tableau_record("ROS34PW2")
     W = mod._ros_work.py_func(

@@ -28,27 +28,10 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
         C_STATUS,
         C_STEPS,
         C_T,
-        CARRY_SIZE,
         ST_OK,
     )
-    from .head_src import _inline, _jit, math, np
+    from .head_src import _inline, math, np
     from .record_src import _sample
-
-
-@_jit
-def new_carry(X0, S, tab):
-    """Carry ``(C, Y, F)`` of a run of an explicit pair (tableau ``tab``) of the system ``S``
-    starting from the full closed-loop state ``X0``."""
-    n = X0.size
-    size = n + _rk_scratch_size(n, tab) + _loop_scratch_size(n, S.layout.shape[0])
-    return _carry_slots(CARRY_SIZE), X0.copy(), np.zeros(size)
-
-
-@_inline
-def _rk_scratch_size(n, tab):
-    """The explicit pairs' stages ``K`` and dense-output rows ``Q`` (``_rk_work``)."""
-    n_extra = tab.AX.shape[0] if tab.dop else 0
-    return (tab.n_stages + 1 + n_extra + max(tab.P.shape[1], tab.D.shape[0] + 3)) * n
 
 
 @_inline

@@ -9,8 +9,9 @@ compiled with these functions (:mod:`.stepper`).
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
-    from .contract import ST_NONFINITE, ST_OK, ST_SMALL_STEP
-    from .head_src import RKWork, _inline, _jit_leaf, _twin, math
+    from .carry_src import _carry_slots, _loop_scratch_size
+    from .contract import CARRY_SIZE, ST_NONFINITE, ST_OK, ST_SMALL_STEP
+    from .head_src import RKWork, _inline, _jit, _jit_leaf, _twin, math, np
     from .loop_src import _clip_step, _drive, _first_bad, _first_step, _stepper
     from .rhs_src import _rhs, _rhs_call
 
@@ -34,19 +35,30 @@ def _combine(out, y, K, a, rows, h):
         out[q] = y[q] + out[q] * h
 
 
+@_jit
+def new_carry(X0, S, tab):
+    """Carry ``(C, Y, F)`` of a run of an explicit pair (tableau ``tab``) of the system ``S``
+    starting from the full closed-loop state ``X0``: ``F = [the FSAL derivative (n) | K, Q |
+    the loop's scratch]``."""
+    n = X0.size
+    nK, nQ = _rk_rows(tab)
+    size = n + (nK + nQ) * n + _loop_scratch_size(n, S.layout.shape[0])
+    return _carry_slots(CARRY_SIZE), X0.copy(), np.zeros(size)
+
+
+@_inline
+def _rk_rows(tab):
+    """Rows of the stages ``K`` (with DOP853's extra dense-output stages) and of the dense
+    coefficients ``Q``."""
+    n_extra = tab.AX.shape[0] if tab.dop else 0
+    return tab.n_stages + 1 + n_extra, max(tab.P.shape[1], tab.D.shape[0] + 3)
+
+
 @_inline
 def _rk_work(S, n, F, tab):
-    """Stages ``K`` (with DOP853's extra dense-output stages) and the dense coefficients ``Q``:
-    views of ``F`` (:func:`new_carry` sizes it)."""
-    dop = tab.dop
-    P = tab.P
-    DD = tab.D
-    AX = tab.AX
-    n_stages = tab.n_stages
-    n_extra = AX.shape[0] if dop else 0
-    nK = n_stages + 1 + n_extra
-    nQ = max(P.shape[1], DD.shape[0] + 3)
-    # views of F after the FSAL derivative F[:n] (sized by new_carry)
+    """Stages ``K`` and the dense coefficients ``Q``: views of ``F`` after the FSAL
+    derivative ``F[:n]`` (:func:`new_carry` sizes it)."""
+    nK, nQ = _rk_rows(tab)
     K = F[n : n + nK * n].reshape((nK, n))
     Q = F[n + nK * n : n + (nK + nQ) * n].reshape((nQ, n))
     return RKWork(K, Q)

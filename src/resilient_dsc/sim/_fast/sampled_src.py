@@ -23,7 +23,6 @@ Fault table ``FH`` (N, 6), one row per subsystem ``[kind, time, p1, p2, p3, p4]`
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
-    from .carry_src import new_carry
     from .contract import (
         C_FIDX,
         C_FILLED,
@@ -47,7 +46,7 @@ if TYPE_CHECKING:  # the names this source uses of the contract and the earlier 
     from .head_src import SampledRows, _inline, _jit, _jit_leaf, fault_health, math, np
     from .record_src import new_record
     from .rhs_src import _law_init_of, _law_of, _phi, _rhs_call
-    from .rk_src import integrate_carry
+    from .rk_src import integrate_carry, new_carry
 
 
 @_jit_leaf
