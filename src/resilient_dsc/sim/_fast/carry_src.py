@@ -56,6 +56,14 @@ def _loop_scratch(F, n, N):
 
 
 @_inline
+def _new_carry(X0, S, slots, method_size):
+    """``(C, Y, F)``: ``slots`` carry slots, the state ``X0`` and ``F`` of the method's
+    ``method_size`` entries (carried and scratch) followed by the loop's scratch, zeroed."""
+    F = np.zeros(method_size + _loop_scratch_size(X0.size, S.layout.shape[0]))
+    return _carry_slots(slots), X0.copy(), F
+
+
+@_inline
 def _carry_slots(size):
     """The carry ``C`` of a run not yet started (no failure), with ``size`` slots (a
     stepper's own slots follow the driver's)."""

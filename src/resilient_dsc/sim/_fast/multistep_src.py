@@ -39,7 +39,7 @@ elco (12 x 13), tesco (12 x 3), el (13), cm1 (12), cm2 (5)]``, so a run split at
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
-    from .carry_src import _carry_slots, _loop_scratch_size
+    from .carry_src import _new_carry
     from .contract import (
         L_CONIT,
         L_CRATE,
@@ -117,8 +117,7 @@ def new_carry_lsoda(X0, S, tab):
     """Carry ``(C, Y, F)`` of an LSODA run of the system ``S`` from the full closed-loop state
     ``X0``: ``F`` = [LSODA's arrays (:func:`_ms_layout`) | its scratch | the loop's]."""
     n = X0.size
-    size = _ms_layout(n).size + _lsoda_scratch_size(n) + _loop_scratch_size(n, S.layout.shape[0])
-    return _carry_slots(LSODA_CARRY_SIZE), X0.copy(), np.zeros(size)
+    return _new_carry(X0, S, LSODA_CARRY_SIZE, _ms_layout(n).size + _lsoda_scratch_size(n))
 
 
 @_inline

@@ -9,9 +9,9 @@ compiled with these functions (:mod:`.stepper`).
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
-    from .carry_src import _carry_slots, _loop_scratch_size
+    from .carry_src import _new_carry
     from .contract import CARRY_SIZE, ST_NONFINITE, ST_OK, ST_SMALL_STEP
-    from .head_src import RKWork, _inline, _jit, _jit_leaf, _twin, math, np
+    from .head_src import RKWork, _inline, _jit, _jit_leaf, _twin, math
     from .loop_src import _clip_step, _drive, _first_bad, _first_step, _stepper
     from .rhs_src import _rhs, _rhs_call
 
@@ -42,8 +42,7 @@ def new_carry(X0, S, tab):
     the loop's scratch]``."""
     n = X0.size
     nK, nQ = _rk_rows(tab)
-    size = n + (nK + nQ) * n + _loop_scratch_size(n, S.layout.shape[0])
-    return _carry_slots(CARRY_SIZE), X0.copy(), np.zeros(size)
+    return _new_carry(X0, S, CARRY_SIZE, n + (nK + nQ) * n)
 
 
 @_inline

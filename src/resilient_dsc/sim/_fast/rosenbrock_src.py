@@ -36,7 +36,7 @@ times (progress) takes exactly the steps of one call.
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the names this source uses of the contract and the earlier sources
-    from .carry_src import _carry_slots, _loop_scratch_size
+    from .carry_src import _new_carry
     from .contract import (
         C_JAGE,
         C_LASTREJ,
@@ -60,10 +60,9 @@ def new_carry_rosenbrock(X0, S, tab):
     """Carry ``(C, Y, F)`` of a Rosenbrock run (tableau ``tab``) of the system ``S`` from the
     full closed-loop state ``X0``: ``F = [f, J, df/dt | M, piv, U, K, fnew | the loop's]``."""
     n = X0.size
-    C = _carry_slots(ROS_CARRY_SIZE)
+    C, Y, F = _new_carry(X0, S, ROS_CARRY_SIZE, n + n * n + n + _ros_scratch_size(n, tab))
     C[C_JAGE] = -1.0  # no Jacobian yet
-    size = n + n * n + n + _ros_scratch_size(n, tab) + _loop_scratch_size(n, S.layout.shape[0])
-    return C, X0.copy(), np.zeros(size)
+    return C, Y, F
 
 
 @_inline
