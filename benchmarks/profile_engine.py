@@ -104,12 +104,17 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="rdsc-profile-") as tmp:
         os.environ["RESILIENT_DSC_CACHE"] = tmp  # before the package reads it
         from resilient_dsc import simulate
+        from resilient_dsc.errors import InputError
         from resilient_dsc.sim._fast.modules import engine_module
 
         kw = dict(backend="compiled", method=args.method, rtol=1e-6, atol=1e-9)
         print(f"compiling the engine for {args.scenario} {args.method} (empty cache) ...")
         start = time.perf_counter()
-        simulate(args.scenario, **kw)
+        try:
+            simulate(args.scenario, **kw)
+        except (InputError, ValueError) as exc:  # an unknown scenario or method: one line
+            print(f"profile_engine: {exc}", file=sys.stderr)
+            return 2
         print(f"compiled in {time.perf_counter() - start:.0f} s")
         symbols = engine_symbols(engine_module())
         data = os.path.join(tmp, "perf.data")
